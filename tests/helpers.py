@@ -1,0 +1,29 @@
+"""Small builders shared by the tests."""
+
+import numpy as np
+import warp as wp
+
+from warpcapsule import model as mdl
+from warpcapsule import scene as sc
+
+
+def make_model(device="cpu", precision="fp64", **keys):
+    """A model from dotted scene keys, e.g. make_model(**{"capsule.grid": [8, 4]})."""
+    d = {}
+    for k, v in keys.items():
+        sec, key = k.split(".")
+        d.setdefault(sec, {})[key] = v
+    return mdl.Model.from_scene(sc.from_dict(d), device=device, precision=precision)
+
+
+def velocity_at(model, x, t=0.0, grad_u=None):
+    vel = model.velocity()
+    xa = wp.array(np.asarray(x, dtype=np.float64), dtype=model.types.vec3, device=model.device)
+    u = wp.zeros(model.n_nodes, dtype=model.types.vec3, device=model.device)
+    vel(xa, t, u, grad_u=grad_u)
+    return u.numpy().astype(np.float64), vel
+
+
+def sphere_nodes(model):
+    X = model.host["X"]
+    return X / np.linalg.norm(X, axis=1)[:, None]

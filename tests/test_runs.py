@@ -1,0 +1,118 @@
+"""Whole runs: node velocity = u_inf at t = 0, the initial slope 1/2, small-G linear theory, volume,
+every registered integrator at its order, and the seed's smoothing filter."""
+
+import numpy as np
+import pytest
+import warp as wp
+
+from helpers import make_model, velocity_at
+from warpcapsule import laws, simulation, stepper, theory
+from warpcapsule.kernels import advect
+
+
+@pytest.mark.parametrize("forces", ["seed", "energy"])
+@pytest.mark.parametrize("law", list(laws.LAWS))
+def test_node_velocity_is_u_inf_at_t0(device, forces, law):
+    m = make_model(device, **{"capsule.grid": [12, 6], "membrane.forces": forces, "membrane.law": law})
+    X = m.host["X"]
+    u, _ = velocity_at(m, X)
+    u_inf = np.stack([X[:, 1], np.zeros(len(X)), np.zeros(len(X))], axis=1)
+    np.testing.assert_allclose(u, u_inf, atol=1e-13)
+
+
+def run(device="cpu", **keys):
+    m = make_model(device, **keys)
+    s = simulation.Simulation(m)
+    r = s.run()
+    assert r.ok, r.reason
+    return s, r
+
+
+def test_initial_slope_is_one_half():
+    """dD_xy/d(kt) at t = 0 is 1/2 for lambda = 1 (a soft membrane, G = 1, over kt = 0.01)."""
+    s, _ = run(**{"capsule.grid": [16, 8], "membrane.G": 1.0, "time.dt": 0.001, "time.t_end": 0.01,
+                  "time.integrator": "rk4", "output.every": 5})
+    t, D = s.series("t"), s.series("D_xy")
+    slope = (D[-1] - D[0]) / (t[-1] - t[0])
+    np.testing.assert_allclose(slope, 0.5, rtol=0.01)
+
+
+@pytest.mark.parametrize("forces, tol", [("energy", 0.045), ("seed", 0.07)])
+def test_small_G_follows_linear_theory_16x8(forces, tol):
+    """G = 0.0125 on 16x8 for kt <= 1. Measured max deviation: energy 4.1 %, seed 6.7 % (an independent
+    implementation of the seed's scheme was 5-7 % off). Volume drift below 1 % (seed) / 1e-12 (energy)."""
+    integ, dt = ("euler", 0.002) if forces == "seed" else ("rk2", 0.005)
+    s, _ = run(**{"capsule.grid": [16, 8], "membrane.G": 0.0125, "membrane.forces": forces, "time.dt": dt,
+                  "time.t_end": 1.0, "time.integrator": integ, "output.every": 10})
+    t, D, V = s.series("t"), s.series("D_xy"), s.series("volume")
+    Dt = theory.D_theory(t, 0.0125)
+    dev = np.abs(D[1:] / Dt[1:] - 1)
+    assert dev.max() < tol, dev.max()
+    assert abs(V[-1] - 1) < (1e-2 if forces == "seed" else 1e-12)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("grid", [[24, 12], [32, 16]])
+def test_small_G_linear_theory_fine_grids(grid):
+    """Issue 3: within 2 % of the linear theory for kt <= 3, and smooth (steady) to kt = 10."""
+    s, _ = run(**{"capsule.grid": grid, "membrane.G": 0.0125, "time.dt": 0.005, "time.t_end": 10.0,
+                  "output.every": 10})
+    t, D = s.series("t"), s.series("D_xy")
+    Dt = theory.D_theory(t, 0.0125)
+    sel = (t > 0) & (t <= 3)
+    assert np.abs(D[sel] / Dt[sel] - 1).max() < 0.02
+    late = t > 5
+    assert D[late].max() - D[late].min() < 0.002
+
+
+@pytest.mark.parametrize("name", list(stepper.INTEGRATORS))
+def test_every_integrator_runs_at_its_order(name):
+    """Errors of x(t = 0.16) against a run with dt/8 on 8x4, G = 0.1: observed order vs the tableau's."""
+    tb = stepper.INTEGRATORS[name]
+    finals = []
+    for dt in (0.04, 0.02, 0.01, 0.005):
+        s, _ = run(**{"capsule.grid": [8, 4], "membrane.G": 0.1, "time.dt": dt, "time.t_end": 0.16,
+                      "time.integrator": name, "output.every": 1000})
+        finals.append(s.state.x.numpy().astype(np.float64))
+    e = [np.abs(f - finals[-1]).max() for f in finals[:-1]]
+    order = stepper.observed_order(e[:2], [0.04, 0.02])[0]
+    assert abs(order - tb.order) < 0.35, (name, e, order)
+
+
+def test_smoothing_filter_removes_sawtooth_and_keeps_smooth_rings():
+    m = make_model(**{"capsule.grid": [16, 8]})
+    k = advect.build(wp.float64)
+    X = m.host["X"].copy()
+    A = m.arrays
+    ring = m.mesh.xi_plus >= 0
+    saw = X.copy()
+    j = np.arange(len(X))
+    # a node-to-node pattern along every ring: alternate +-1e-2 in z
+    saw[ring, 2] += 1e-2 * (-1.0) ** ((j[ring] - 1) % 16)
+    out = wp.zeros(len(X), dtype=m.types.vec3)
+    advect.launch_smooth_rings(k, wp.array(saw, dtype=m.types.vec3), A["xi_p"], A["xi_m"], out)
+    smoothed_saw = out.numpy().copy()
+    advect.launch_smooth_rings(k, wp.array(X, dtype=m.types.vec3), A["xi_p"], A["xi_m"], out)
+    smoothed = out.numpy()
+    np.testing.assert_allclose(smoothed_saw, smoothed, atol=1e-15)  # the node-to-node mode is removed exactly
+    # a ring (circle) sampled at 16 points shrinks by (10 + 8 cos h - 2 cos 2h)/16 - 1 = O(h^4)
+    h = 2 * np.pi / 16
+    r0 = np.hypot(X[ring, 0], X[ring, 1])
+    r1 = np.hypot(smoothed[ring, 0], smoothed[ring, 1])
+    np.testing.assert_allclose(r1 / r0, (10 + 8 * np.cos(h) - 2 * np.cos(2 * h)) / 16, rtol=1e-13)
+    np.testing.assert_allclose(smoothed[0], X[0])  # poles untouched
+
+
+def test_seed_scheme_with_smoothing_runs():
+    s, r = run(**{"capsule.grid": [8, 4], "membrane.forces": "seed", "time.integrator": "euler",
+                  "time.dt": 0.01, "time.t_end": 0.2, "numerics.smoothing": True})
+    assert np.isfinite(s.series("D_xy")).all()
+
+
+@pytest.mark.gpu
+def test_cpu_and_cuda_agree_fp64():
+    finals = []
+    for dev in ("cpu", "cuda:0"):
+        s, _ = run(dev, **{"capsule.grid": [16, 8], "time.dt": 0.01, "time.t_end": 0.2, "output.every": 5})
+        finals.append(s.state.x.numpy())
+    np.testing.assert_allclose(finals[0], finals[1], atol=1e-12)

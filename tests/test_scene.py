@@ -1,0 +1,73 @@
+"""Scene validation: bad input stops before any work, with a message naming the field and the allowed values."""
+
+import pytest
+
+from warpcapsule import scene as sc
+
+
+def test_defaults_round_trip():
+    s = sc.default()
+    assert s.membrane.G == 0.05 and tuple(s.capsule.grid) == (16, 8)
+    again = sc.load(text=s.to_toml())
+    assert again.to_dict() == s.to_dict()
+
+
+@pytest.mark.parametrize(
+    "text, field, allowed",
+    [
+        ("[membrane]\nG = 0.0", "membrane.G", "> 0"),
+        ("[membrane]\nG = -1", "membrane.G", "> 0"),
+        ("[membrane]\nlaw = 'mooney'", "membrane.law", "'seed', 'skalak', 'neo-hookean'"),
+        ("[capsule]\ngrid = [3, 8]", "capsule.grid", "N >= 4"),
+        ("[capsule]\ngrid = [16, 2]", "capsule.grid", "M >= 3"),
+        ("[capsule]\ngrid = [16]", "capsule.grid", "[N, M]"),
+        ("[capsule]\nshape = 'cube'", "capsule.shape", "'sphere', 'spheroid', 'table'"),
+        ("[capsule]\nshape = 'table'", "capsule.profile", "evans-fung"),
+        ("[capsule]\naspect = 2.0", "capsule.aspect", "spheroid"),
+        ("[flow]\nviscosity_ratio = 5.0", "flow.viscosity_ratio", "only 1.0"),
+        ("[time]\nintegrator = 'leapfrog'", "time.integrator", "'euler'"),
+        ("[time]\ndt = 'fast'", "time.dt", "type"),
+        ("[time]\ndt = 0", "time.dt", "> 0"),
+        ("[output]\nevery = 0", "output.every", ">= 1"),
+        ("[membrane]\nfoo = 1", "membrane.foo", "allowed keys of [membrane] are law, G"),
+        ("[mebrane]\nG = 1", "mebrane", "allowed sections are capsule"),
+        ("[membrane]\nG = 'big'", "membrane.G", "type"),
+        ("[numerics]\nnear_rings = 7", "numerics.near_rings", "0, 1, 2, 3"),
+    ],
+)
+def test_bad_scene_names_field(text, field, allowed):
+    with pytest.raises(sc.SceneError) as e:
+        sc.load(text=text)
+    msg = str(e.value)
+    assert msg.startswith(field), msg
+    assert allowed in msg, msg
+
+
+def test_overrides_parse_and_validate():
+    s = sc.load(text="", overrides=sc.parse_overrides(["membrane.G=0.1", "capsule.grid=[24, 12]", "time.integrator=rk4"]))
+    assert s.membrane.G == 0.1 and tuple(s.capsule.grid) == (24, 12) and s.time.integrator == "rk4"
+    with pytest.raises(sc.SceneError, match="membrane.G"):
+        sc.load(text="", overrides=sc.parse_overrides(["membrane.G=0"]))
+    with pytest.raises(sc.SceneError, match="section.key=value"):
+        sc.parse_overrides(["membrane.G"])
+
+
+def test_scene_is_frozen():
+    s = sc.default()
+    with pytest.raises(Exception):
+        s.membrane.G = 1.0
+
+
+def test_replace_returns_validated_copy():
+    s = sc.default()
+    s2 = s.replace(**{"membrane.G": 0.2})
+    assert s2.membrane.G == 0.2 and s.membrane.G == 0.05
+    with pytest.raises(sc.SceneError):
+        s.replace(**{"membrane.G": -0.2})
+
+
+def test_several_capsules():
+    s = sc.load(text="[[capsule]]\ncenter = [-2.0, 0.0, 0.0]\n[[capsule]]\ncenter = [2.0, 0.0, 0.0]\n")
+    assert len(s.capsules) == 2 and tuple(s.capsules[1].center) == (2.0, 0.0, 0.0)
+    with pytest.raises(sc.SceneError, match="membrane.forces"):
+        sc.load(text="[[capsule]]\n[[capsule]]\n[membrane]\nforces = 'seed'\n")

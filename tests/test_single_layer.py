@@ -1,0 +1,118 @@
+"""Single-layer potential (kernels/single_layer.py) against its NumPy twin and the exact sphere identities.
+
+On the unit sphere, with G = I/r + r r/r^3 and x0 on the sphere (Pozrikidis 1992, ch. 2):
+  int G . e dS = (16 pi / 3) e,   int G . n dS = 0 (any closed surface),
+  int G . (Omega x n) dS = (8 pi / 3) Omega x n0,   int G . (E . n) dS = (8 pi / 5) E . n0 (E traceless).
+Tolerances are the measured errors with a margin of about 1.3.
+"""
+
+import numpy as np
+import pytest
+import warp as wp
+
+from helpers import make_model
+from warpcapsule import reference as ref
+from warpcapsule.stepper import observed_order
+
+OMEGA = np.array([0.3, -0.5, 1.0])
+E_TRACELESS = np.array([[0.2, 0.5, 0.0], [0.5, 0.3, 0.0], [0.0, 0.0, -0.5]])
+
+
+def sphere_model(N, M, device="cpu", precision="fp64", **kw):
+    m = make_model(device, precision, **{"capsule.grid": [N, M], **kw})
+    X = m.host["X"]
+    return m, X / np.linalg.norm(X, axis=1)[:, None]  # nodes on the unit sphere
+
+
+def identity_errors(N, M, forces="energy", **kw):
+    m, x = sphere_model(N, M, **{"membrane.forces": forces, **kw})
+    vel = m.velocity()
+    xa = wp.array(x, dtype=m.types.vec3)
+    n = x
+    out = {}
+    cases = {
+        "const": (np.tile([1.0, 0.0, 0.0], (len(x), 1)), lambda nn: np.tile([16 * np.pi / 3, 0, 0], (len(nn), 1))),
+        "rot": (np.cross(OMEGA, n), lambda nn: 8 * np.pi / 3 * np.cross(OMEGA, nn)),
+        "E": (n @ E_TRACELESS, lambda nn: 8 * np.pi / 5 * (nn @ E_TRACELESS)),
+    }
+    for name, (dens, exact) in cases.items():
+        if forces == "seed":
+            el = m.mesh.elements
+            cen = np.array([x[[v for v in e if v >= 0]].mean(axis=0) for e in el])
+            cen /= np.linalg.norm(cen, axis=1)[:, None]
+            d = {"const": lambda c: np.tile([1.0, 0.0, 0.0], (len(c), 1)), "rot": lambda c: np.cross(OMEGA, c),
+                 "E": lambda c: c @ E_TRACELESS}[name](cen)
+            u = vel.single_layer(xa, d, per_element=True)
+        else:
+            u = vel.single_layer(xa, dens)
+        ex = exact(n)
+        out[name] = np.abs(u - ex).max() / np.abs(ex).max()
+    # density n: the flat normal of each triangle (energy) or element (seed); the exact answer is 0
+    tris = m.mesh.triangles
+    if forces == "energy":
+        # a nodal density equal to the triangle normals is not representable; use n at the nodes and
+        # compare with the exact 0 for the smooth sphere (geometry error included)
+        u = vel.single_layer(xa, n)
+    else:
+        el = m.mesh.elements
+        nn = []
+        for e in el:
+            v = [k for k in e if k >= 0]
+            c = (np.cross(x[v[2]] - x[v[0]], x[v[3]] - x[v[1]]) if len(v) == 4  # mean normal of the quad
+                 else np.cross(x[v[1]] - x[v[0]], x[v[2]] - x[v[0]]))
+            nn.append(c / np.linalg.norm(c))
+        u = vel.single_layer(xa, np.array(nn), per_element=True)
+    out["n"] = np.abs(u).max() / (16 * np.pi / 3)
+    return out
+
+
+@pytest.mark.parametrize("precision", ["fp64", "fp32"])
+def test_energy_scheme_single_layer_matches_numpy_twin(device, precision):
+    m, x = sphere_model(8, 4, device, precision)
+    rng = np.random.default_rng(3)
+    x = x * (1 + 0.05 * rng.standard_normal((len(x), 1)))
+    dens = rng.standard_normal(x.shape)
+    vel = m.velocity()
+    u = vel.single_layer(wp.array(x, dtype=m.types.vec3, device=device), dens)
+    cf = dens[m.mesh.triangles]
+    pc = m.mesh.tri_pole_corner
+    for t in np.nonzero(pc >= 0)[0]:  # pole corner blending (kernels/traction.py)
+        p = pc[t]
+        o = [k for k in range(3) if k != p]
+        cf[t, p] = 0.75 * dens[m.mesh.triangles[t, p]] + 0.125 * dens[m.mesh.triangles[t, o]].sum(axis=0)
+    r = ref.single_layer(x, m.mesh.triangles, m.mesh.tri_weight, cf, m.host["near_start"], m.host["near"],
+                         n_polar=6, near_levels=2)
+    tol = 1e-12 if precision == "fp64" else 2e-5
+    np.testing.assert_allclose(u, r, atol=tol * np.abs(r).max())
+
+
+def test_sphere_identities_refined_rule_second_order():
+    """Measured max relative errors (8x4, 16x8, 32x16): const 1.3e-1, 3.2e-2, 7.6e-3;
+    rot 1.9e-1, 5.0e-2, 1.2e-2; E 2.5e-1, 6.8e-2, 1.7e-2 (nodes on the sphere, flat triangles)."""
+    grids = [(8, 4), (16, 8), (32, 16)]
+    errs = [identity_errors(N, M) for N, M in grids]
+    hs = [1 / N for N, _ in grids]
+    for name, bound in (("const", 1.0e-2), ("rot", 1.6e-2), ("E", 2.2e-2)):
+        e = [r[name] for r in errs]
+        order = observed_order(e, hs)
+        assert e[-1] < bound, (name, e)
+        assert np.all(order > 1.8), (name, e, order)
+    assert errs[-1]["n"] < 2e-2
+
+
+def test_seed_quadrature_no_worse_than_independent_implementation():
+    """The seed's element-averaged rule (3.1)-(3.7): an independent implementation gave for constant
+    density 3.1e-2 (16x8) and 1.0e-2 (32x16) (two digits), and for density n 1.4e-3 at 16x8.
+    Measured here: 3.08e-2, 1.009e-2; density n (mean normal of each element) below."""
+    e16 = identity_errors(16, 8, forces="seed")
+    e32 = identity_errors(32, 16, forces="seed")
+    assert e16["const"] <= 3.1e-2 and e32["const"] < 1.05e-2, (e16, e32)
+    assert e16["n"] <= 1.4e-3, e16
+
+
+@pytest.mark.slow
+def test_sphere_identities_fine_grid():
+    e = identity_errors(64, 32)
+    assert e["const"] < 2.5e-3 and e["rot"] < 4e-3 and e["E"] < 5.5e-3, e
+    s = identity_errors(64, 32, forces="seed")
+    assert s["const"] <= 3.4e-3, s

@@ -1,0 +1,137 @@
+"""Command line: `warpcapsule run SCENE -o OUT.h5`, and the report/analysis commands.
+
+    warpcapsule run [SCENE] -o OUT.h5 [--device cpu|cuda:0] [--precision fp64|fp32] [--set membrane.G=0.1 ...]
+    warpcapsule check SCENE            validate a scene and print it with every default filled in
+    warpcapsule stability SCENE        eigenvalues of the velocity linearised about the unstressed shape
+SCENE is a TOML file or the name of a bundled scene (default, seed, spheroid, ...).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from importlib import resources
+from pathlib import Path
+
+
+def bundled_scenes() -> dict:
+    d = resources.files("warpcapsule") / "scenes"
+    return {p.name[:-5]: p for p in d.iterdir() if p.name.endswith(".toml")}
+
+
+def resolve_scene(name: str | None):
+    from . import scene as sc
+
+    if name is None:
+        name = "default"
+    p = Path(name)
+    if p.exists():
+        return p, p.read_text()
+    scenes = bundled_scenes()
+    if name in scenes:
+        return Path(f"<bundled {name}>"), scenes[name].read_text()
+    raise sc.SceneError(f"scene {name!r}: no such file and no bundled scene of that name "
+                        f"(bundled: {', '.join(sorted(scenes))})")
+
+
+def load_scene(args):
+    from . import scene as sc
+
+    path, text = resolve_scene(args.scene)
+    return sc.load(text=text, overrides=sc.parse_overrides(args.set)), path
+
+
+def cmd_run(args) -> int:
+    from . import model as mdl
+    from . import simulation as sim
+
+    scene, path = load_scene(args)
+    model = mdl.Model.from_scene(scene, device=args.device, precision=args.precision)
+    if args.precision == "fp32":
+        print("precision fp32: single-precision kernels; see docs/accuracy for the measured error against fp64")
+    n = model.n_nodes
+    N, M = scene.capsule.grid
+    print(f"warpcapsule run {path}: {model.mesh.n_capsules} capsule(s), grid {N}x{M} ({n} nodes), "
+          f"law {scene.membrane.law}, G = {scene.membrane.G:g}, forces {scene.membrane.forces}, "
+          f"dt = {scene.time.dt}, t_end = {scene.time.t_end:g}, {scene.time.integrator}, device {args.device}, "
+          f"{args.precision}")
+    s = sim.Simulation(model, path=args.output, progress=not args.quiet, meta={"scene_path": str(path)})
+    r = s.run()
+    d = r.final
+    print(f"{r.status}: {r.steps} steps to kt = {r.t:.4g} in {r.wall_time:.1f} s "
+          f"({r.wall_time / max(r.steps, 1) * 1e3:.2f} ms/step)")
+    for c in range(model.mesh.n_capsules):
+        tag = f"capsule {c}: " if model.mesh.n_capsules > 1 else ""
+        if d:
+            print(f"{tag}D_xy = {d['D_xy'][c]:.4f}, theta = {d['theta'][c] / 3.141592653589793:.4f} pi, "
+                  f"volume = {d['volume'][c]:.5f}, area = {d['area'][c]:.5f}")
+    if args.output:
+        print(f"wrote {args.output} ({r.frames} frames)")
+    if not r.ok:
+        print(f"stopped: {r.reason}", file=sys.stderr)
+        return 3
+    return 0
+
+
+def cmd_check(args) -> int:
+    scene, path = load_scene(args)
+    print(f"# {path}: valid")
+    print(scene.to_toml())
+    return 0
+
+
+def cmd_stability(args) -> int:
+    import numpy as np
+
+    from . import model as mdl
+    from . import stability as st
+
+    scene, path = load_scene(args)
+    model = mdl.Model.from_scene(scene, device=args.device, precision="fp64")
+    sp = st.spectrum(model)
+    print(f"{path}: {3 * model.n_nodes} modes, {sp.n_rigid} neutral (rigid motions)")
+    print(f"largest Re(sigma G) of the rest: {sp.max_real:.4e}  ({sp.n_unstable} with Re > 0)")
+    ev = sp.eigenvalues[sp.n_rigid:]
+    slow = np.sort(-ev.real[ev.real < 0])[:6]
+    print("slowest decay times mu a/(E h):", ", ".join(f"{1 / v:.4f}" for v in slow))
+    print(f"asymmetry of the linearised operator: {sp.asymmetry:.3f}")
+    return 0 if sp.n_unstable == 0 else 4
+
+
+def main(argv=None) -> int:
+    from . import scene as sc
+
+    p = argparse.ArgumentParser(prog="warpcapsule", description=__doc__.split("\n")[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+
+    def scene_args(q, device=True):
+        q.add_argument("scene", nargs="?", default=None, help="scene TOML file or bundled scene name (default: default)")
+        q.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a scene key")
+        if device:
+            q.add_argument("--device", default="cpu", help="Warp device: cpu or cuda:0")
+
+    q = sub.add_parser("run", help="run a scene")
+    scene_args(q)
+    q.add_argument("-o", "--output", default=None, help="HDF5 output file")
+    q.add_argument("--precision", default="fp64", choices=["fp64", "fp32"])
+    q.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    q.set_defaults(func=cmd_run)
+
+    q = sub.add_parser("check", help="validate a scene and print it in full")
+    scene_args(q, device=False)
+    q.set_defaults(func=cmd_check)
+
+    q = sub.add_parser("stability", help="linear stability about the unstressed shape")
+    scene_args(q)
+    q.set_defaults(func=cmd_stability)
+
+    args = p.parse_args(argv)
+    try:
+        return args.func(args)
+    except sc.SceneError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

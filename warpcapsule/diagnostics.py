@@ -1,0 +1,153 @@
+"""Per-capsule diagnostics from node positions (host side, numpy).
+
+D_xy (seed §4.2) = (L - B) / (L + B), with L and B the maximum and minimum distance from the
+centroid of the trace of the capsule in the plane z = z_c through its centroid. The trace is found
+by interpolation, not from node radii: along every meridian (eta-line) the crossing of z = z_c is
+located with a cubic through the four nearest nodes, and the N crossing points are joined by a
+periodic cubic spline in the azimuthal index; L and B are taken on 2048 points of the spline and
+refined by a parabola through the extremum and its neighbours. theta is the inclination of the
+direction of L to the x axis, in (-pi/2, pi/2].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+TRACE_SAMPLES = 2048
+
+
+def _cubic_root(s, z, z0):
+    """Root in s of the cubic through 4 points (s_k, z_k) minus z0, by Newton from linear interpolation."""
+    c = np.polyfit(s, z - z0, 3)
+    i = np.nonzero(np.sign(z[:-1] - z0) != np.sign(z[1:] - z0))[0]
+    k = i[0] if i.size else 1
+    r = s[k] + (z0 - z[k]) * (s[k + 1] - s[k]) / (z[k + 1] - z[k]) if z[k + 1] != z[k] else s[k]
+    dc = np.polyder(c)
+    for _ in range(30):
+        f = np.polyval(c, r)
+        d = np.polyval(dc, r)
+        if d == 0:
+            break
+        step = f / d
+        r -= step
+        if abs(step) < 1e-15:
+            break
+    return r
+
+
+def trace_points(x: np.ndarray, meridian_nodes: np.ndarray, z0: float) -> np.ndarray:
+    """(N, 3) points where each meridian crosses the plane z = z0 (cubic interpolation along it)."""
+    N, Mp1 = meridian_nodes.shape
+    out = np.zeros((N, 3))
+    s = np.arange(Mp1, dtype=np.float64)
+    for j in range(N):
+        p = x[meridian_nodes[j]]
+        z = p[:, 2] - z0
+        sgn = np.sign(z)
+        idx = np.nonzero(sgn[:-1] * sgn[1:] <= 0)[0]
+        if idx.size == 0:  # the trace does not cross (a degenerate shape): closest node
+            k = int(np.argmin(np.abs(z)))
+            out[j] = p[k]
+            continue
+        k = int(idx[len(idx) // 2])
+        lo = min(max(k - 1, 0), Mp1 - 4)
+        sl = s[lo:lo + 4]
+        r = _cubic_root(sl, p[lo:lo + 4, 2], z0)
+        # evaluate x, y by the same cubic
+        for d in range(2):
+            out[j, d] = np.polyval(np.polyfit(sl, p[lo:lo + 4, d], 3), r)
+        out[j, 2] = z0
+    return out
+
+
+def trace_spline(pts: np.ndarray):
+    N = pts.shape[0]
+    s = np.arange(N + 1, dtype=np.float64)
+    closed = np.vstack([pts[:, :2], pts[:1, :2]])
+    return CubicSpline(s, closed, bc_type="periodic"), N
+
+
+def deformation(pts: np.ndarray):
+    """(D_xy, theta, L, B, centroid) of the closed trace through `pts` (N, 2 or 3)."""
+    spl, N = trace_spline(pts)
+    ss = np.linspace(0.0, N, TRACE_SAMPLES, endpoint=False)
+    c = spl(ss)
+    # area centroid of the closed curve (Green's theorem on the dense polygon)
+    xs, ys = c[:, 0], c[:, 1]
+    xn, yn = np.roll(xs, -1), np.roll(ys, -1)
+    cr = xs * yn - xn * ys
+    A = 0.5 * cr.sum()
+    cx = ((xs + xn) * cr).sum() / (6 * A)
+    cy = ((ys + yn) * cr).sum() / (6 * A)
+    r = np.hypot(xs - cx, ys - cy)
+
+    def refine(k):
+        km, kp = (k - 1) % len(r), (k + 1) % len(r)
+        den = r[km] - 2 * r[k] + r[kp]
+        off = 0.5 * (r[km] - r[kp]) / den if den != 0 else 0.0
+        off = float(np.clip(off, -1, 1))
+        val = r[k] - 0.25 * (r[km] - r[kp]) * off
+        s_ext = (ss[k] + off * (ss[1] - ss[0])) % N
+        return val, s_ext
+
+    L, sL = refine(int(np.argmax(r)))
+    B, _ = refine(int(np.argmin(r)))
+    pL = spl(sL)
+    theta = np.arctan2(pL[1] - cy, pL[0] - cx)
+    if theta > np.pi / 2:
+        theta -= np.pi
+    elif theta <= -np.pi / 2:
+        theta += np.pi
+    return (L - B) / (L + B), theta, L, B, np.array([cx, cy])
+
+
+def volume_area(x: np.ndarray, tris: np.ndarray, weight: np.ndarray, tri_start: np.ndarray):
+    """Per-capsule enclosed volume and area of the triangulation (quads split both ways, weight 1/2)."""
+    a, b, c = x[tris[:, 0]], x[tris[:, 1]], x[tris[:, 2]]
+    vol_t = weight * np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
+    area_t = weight * 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    V = np.add.reduceat(vol_t, tri_start[:-1])
+    S = np.add.reduceat(area_t, tri_start[:-1])
+    return V, S
+
+
+def centroids(x: np.ndarray, tris, weight, tri_start):
+    """Volume centroids per capsule."""
+    a, b, c = x[tris[:, 0]], x[tris[:, 1]], x[tris[:, 2]]
+    vol_t = weight * np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
+    cen_t = (a + b + c) / 4.0 * vol_t[:, None]
+    V = np.add.reduceat(vol_t, tri_start[:-1])
+    C = np.add.reduceat(cen_t, tri_start[:-1], axis=0)
+    return C / V[:, None]
+
+
+class Diagnostics:
+    """Per-frame scalars for every capsule of a model."""
+
+    names = ("D_xy", "theta", "volume", "area", "umax", "L", "B")
+
+    def __init__(self, model):
+        self.model = model
+        mesh = model.mesh
+        self.tris = mesh.triangles
+        self.w = mesh.tri_weight
+        self.tstart = mesh.capsule_tri_start
+        self.V0, self.S0 = volume_area(mesh.X, self.tris, self.w, self.tstart)
+
+    def __call__(self, x: np.ndarray, u: np.ndarray | None = None) -> dict:
+        mesh = self.model.mesh
+        V, S = volume_area(x, self.tris, self.w, self.tstart)
+        cen = centroids(x, self.tris, self.w, self.tstart)
+        out = {k: np.zeros(mesh.n_capsules) for k in self.names}
+        out["volume"] = V / self.V0
+        out["area"] = S / self.S0
+        for c in range(mesh.n_capsules):
+            pts = trace_points(x, mesh.meridians[c], cen[c, 2])
+            D, th, L, B, _ = deformation(pts)
+            out["D_xy"][c], out["theta"][c], out["L"][c], out["B"][c] = D, th, L, B
+            if u is not None:
+                n0, n1 = mesh.capsule_node_start[c], mesh.capsule_node_start[c + 1]
+                out["umax"][c] = np.linalg.norm(u[n0:n1], axis=1).max()
+        out["centroid"] = cen
+        return out

@@ -1,0 +1,158 @@
+"""The run loop: a model, a stepper, scheduled writers and checks (in the manner of Oceananigans).
+
+    sim = Simulation(model, path="out.h5", progress=True)
+    result = sim.run()
+
+Every `output.every` steps a frame is taken: diagnostics, node positions (if asked) and the fields the
+scene asks for, flushed to HDF5. After every step the checks run; the first fatal one stops the run
+with its reason, the step and the time, keeping every good frame (status "stopped" in the file).
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass, field
+
+import numpy as np
+import warp as wp
+
+from . import diagnostics as dg
+from . import stepper as stp
+from .kernels import advect
+from .output import H5Writer
+
+
+@dataclass
+class RunResult:
+    status: str  # "completed" or "stopped"
+    reason: str
+    steps: int
+    t: float
+    wall_time: float
+    evaluations: int
+    final: dict = field(default_factory=dict)
+    frames: int = 0
+    dt_history: list = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "completed"
+
+
+class StopRun(Exception):
+    def __init__(self, reason: str, advice: str = ""):
+        super().__init__(reason)
+        self.reason = reason
+        self.advice = advice
+
+
+def check_finite(sim, x: np.ndarray):
+    if not np.all(np.isfinite(x)):
+        bad = int(np.argmax(~np.all(np.isfinite(x), axis=1)))
+        raise StopRun(f"non-finite node position (node {bad})", "use a smaller time.dt, or dt = \"auto\"")
+
+
+class Simulation:
+    def __init__(self, model, path=None, progress: bool = False, checks=None, meta: dict | None = None,
+                 frame_callbacks=()):
+        self.model = model
+        sc = model.scene
+        self.scene = sc
+        self.velocity = model.velocity()
+        self.state = model.state()
+        T = model.types
+        n = model.n_nodes
+        d = model.device
+        self.k_adv = advect.build(model.scalar)
+        self.tableau = stp.INTEGRATORS[sc.time.integrator]
+        self.stepper = stp.Stepper(self.tableau, n, T.vec3, d, self.k_adv)
+        self.x_new = wp.zeros(n, dtype=T.vec3, device=d)
+        self.u = wp.zeros(n, dtype=T.vec3, device=d)
+        self.diag = dg.Diagnostics(model)
+        self.path = path
+        self.progress = progress
+        self.checks = [check_finite] if checks is None else list(checks)
+        self.meta = meta or {}
+        self.frame_callbacks = list(frame_callbacks)
+        self.t = 0.0
+        self.step_count = 0
+        self.history = {k: [] for k in ("t", "D_xy", "theta", "volume", "area", "umax")}
+        self.writer = None
+
+    # -- frames -----------------------------------------------------------------------------
+    def _frame(self):
+        self.velocity(self.state.x, self.t, self.u)
+        x = self.state.x.numpy().astype(np.float64)
+        u = self.u.numpy().astype(np.float64)
+        d = self.diag(x, u)
+        for k in self.history:
+            self.history[k].append(self.t if k == "t" else d[k].copy())
+        arrays = {}
+        if self.scene.output.frames:
+            arrays["x"] = x
+        for cb in self.frame_callbacks:
+            arrays.update(cb(self, x, u) or {})
+        if self.writer is not None:
+            self.writer.write_frame(self.t, self.step_count, d, arrays)
+        return d
+
+    # -- loop ------------------------------------------------------------------------------
+    def run(self, t_end: float | None = None) -> RunResult:
+        sc = self.scene
+        t_end = sc.time.t_end if t_end is None else t_end
+        dt = float(sc.time.dt)
+        n_steps = int(round(t_end / dt))
+        every = sc.output.every
+        if self.path is not None:
+            self.writer = H5Writer(self.path, self.model, self.meta)
+        bar = None
+        if self.progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=n_steps, unit="step", dynamic_ncols=True, leave=True)
+        wall0 = _time.perf_counter()
+        status, reason = "completed", ""
+        final = {}
+        try:
+            final = self._frame()
+            while self.step_count < n_steps:
+                self.stepper.step(self.velocity, self.state.x, self.t, dt, self.x_new)
+                self.state.x, self.x_new = self.x_new, self.state.x
+                self.velocity.after_step(self.state.x)
+                if sc.numerics.smoothing:
+                    advect.launch_smooth_rings(self.k_adv, self.state.x, self.model.arrays["xi_p"],
+                                               self.model.arrays["xi_m"], self.x_new)
+                    self.state.x, self.x_new = self.x_new, self.state.x
+                self.step_count += 1
+                self.t = self.step_count * dt
+                if self.checks:
+                    xh = self.state.x.numpy()
+                    for chk in self.checks:
+                        chk(self, xh)
+                if self.step_count % every == 0 or self.step_count == n_steps:
+                    final = self._frame()
+                if bar is not None:
+                    bar.update(1)
+                    if self.step_count % max(1, every) == 0:
+                        bar.set_postfix(D_xy=f"{final['D_xy'][0]:.4f}", t=f"{self.t:.3f}")
+        except StopRun as e:
+            status = "stopped"
+            reason = f"{e.reason} at step {self.step_count}, t = {self.t:.6g}"
+            if e.advice:
+                reason += f"; {e.advice}"
+        finally:
+            if bar is not None:
+                bar.close()
+            wall = _time.perf_counter() - wall0
+            if self.writer is not None:
+                self.writer.close(status, reason, wall_time=wall, steps=self.step_count,
+                                  evaluations=self.stepper.evaluations, stop_step=self.step_count,
+                                  stop_time=self.t)
+        return RunResult(status=status, reason=reason, steps=self.step_count, t=self.t, wall_time=wall,
+                         evaluations=self.stepper.evaluations, final=final, frames=len(self.history["t"]))
+
+    def series(self, name: str, capsule: int = 0) -> np.ndarray:
+        if name == "t":
+            return np.asarray(self.history["t"])
+        return np.asarray([v[capsule] for v in self.history[name]])

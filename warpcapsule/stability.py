@@ -1,0 +1,103 @@
+"""Linear stability of the discrete capsule: eigenvalues of the velocity linearised about a shape at rest.
+
+With the incident flow off, u(x) = Mobility(x) . Load(x); about the unstressed shape (zero load) the
+linearisation du = J dx has J = dU/dx, computed here by central finite differences of the velocity
+pipeline, one node coordinate at a time. Eigenvalues sigma of J (units k) scale as 1/G; sigma G is in
+units E h / (mu a). Physical modes decay (Re sigma < 0), the 6 rigid motions are neutral, and the
+slowest decaying modes approach the relaxation times of the small-deformation theory, tau = -1/(sigma G)
+(12.08 and 1.358 mu a / (E h) for the seed's law). A mode with Re sigma > 0 is a numerical instability
+that no time step cures.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+
+def linearised_velocity(model, x: np.ndarray | None = None, eps: float = 1e-6) -> np.ndarray:
+    """J_ij = d u_i / d x_j (3n x 3n) at positions x (default: the unstressed shape), flow off."""
+    vel = model.velocity()
+    T = model.types
+    n = model.n_nodes
+    x0 = model.host["X"].copy() if x is None else np.asarray(x, dtype=np.float64).copy()
+    xa = wp.array(x0, dtype=T.vec3, device=model.device)
+    u = wp.zeros(n, dtype=T.vec3, device=model.device)
+    zero = T.mat33()
+    J = np.zeros((3 * n, 3 * n))
+    for j in range(3 * n):
+        i, d = divmod(j, 3)
+        cols = []
+        for s in (1.0, -1.0):
+            xp = x0.copy()
+            xp[i, d] += s * eps
+            xa.assign(xp)
+            vel(xa, 0.0, u, grad_u=zero)
+            cols.append(u.numpy().astype(np.float64).ravel())
+        J[:, j] = (cols[0] - cols[1]) / (2 * eps)
+    return J
+
+
+@dataclass
+class Spectrum:
+    eigenvalues: np.ndarray  # sigma * G, sorted by real part, descending
+    n_rigid: int
+    max_real: float  # largest Re(sigma G) among non-rigid modes
+    n_unstable: int
+    tau_slow: float  # relaxation times of the two slowest decaying shape modes (mu a / E h)
+    tau_next: float
+    asymmetry: float
+
+
+def spectrum(model, tol: float = 1e-6, eps: float = 1e-6) -> Spectrum:
+    """Eigen-analysis of the linearised velocity about the unstressed shape.
+
+    The 6 rigid motions are neutral (|sigma G| below tol relative to the largest |sigma G|); the rest
+    is reported. tau_slow/tau_next are -1 / Re(sigma G) of the slowest distinct decay rates.
+    """
+    G = model.scene.membrane.G
+    J = linearised_velocity(model, eps=eps) * G
+    ev = np.linalg.eigvals(J)
+    scale = np.abs(ev).max()
+    neutral = np.abs(ev) < tol * scale
+    rest = ev[~neutral]
+    order = np.argsort(-rest.real)
+    rest = rest[order]
+    unstable = rest.real > tol * scale
+    decay = np.sort(-rest.real[rest.real < -tol * scale])
+    # distinct decay rates (degenerate multiplets of a sphere) within 1e-3 relative
+    distinct = []
+    for r in decay:
+        if not distinct or r > distinct[-1] * (1 + 1e-3):
+            distinct.append(r)
+    tau = [1.0 / r for r in distinct[:2]] + [np.nan, np.nan]
+    Jn = J / np.abs(J).max()
+    asym = np.linalg.norm(Jn - Jn.T) / np.linalg.norm(Jn + Jn.T)
+    return Spectrum(eigenvalues=np.concatenate([ev[neutral], rest]), n_rigid=int(neutral.sum()),
+                    max_real=float(rest.real.max()) if rest.size else 0.0, n_unstable=int(unstable.sum()),
+                    tau_slow=tau[0], tau_next=tau[1], asymmetry=float(asym))
+
+
+def stiffness(model, eps: float = 1e-6) -> np.ndarray:
+    """K_ij = -dF_i/dx_j of the nodal elastic forces at the unstressed shape (energy scheme)."""
+    vel = model.velocity()
+    if vel.forces != "energy":
+        raise ValueError("stiffness: needs membrane.forces = \"energy\"")
+    T = model.types
+    n = model.n_nodes
+    x0 = model.host["X"].copy()
+    xa = wp.array(x0, dtype=T.vec3, device=model.device)
+    K = np.zeros((3 * n, 3 * n))
+    for j in range(3 * n):
+        i, d = divmod(j, 3)
+        cols = []
+        for s in (1.0, -1.0):
+            xp = x0.copy()
+            xp[i, d] += s * eps
+            xa.assign(xp)
+            vel.loads(xa)
+            cols.append(vel.buf["F"].numpy().astype(np.float64).ravel())
+        K[:, j] = -(cols[0] - cols[1]) / (2 * eps)
+    return K

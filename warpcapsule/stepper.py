@@ -1,0 +1,103 @@
+"""Explicit time integrators for dx/dt = u(x, t), as a registry of Butcher tableaux.
+
+`INTEGRATORS[name]` is a `Tableau`; `Stepper(tableau, n, model)` allocates its stage arrays once and
+steps many times. Tests loop over the registry. The seed used Euler's method (§3).
+
+  euler   1 stage, order 1 (the seed's)
+  rk2     Heun's method (explicit trapezoid), order 2
+  rk3     Shu-Osher SSP RK3, order 3
+  rk4     the classical Runge-Kutta method, order 4
+  rk23    Bogacki-Shampine 3(2) with an embedded 2nd-order error estimate (adaptive dt)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+
+@dataclass(frozen=True)
+class Tableau:
+    name: str
+    order: int
+    a: tuple  # lower-triangular rows
+    b: tuple
+    c: tuple
+    b_err: tuple | None = None  # b - b_hat of the embedded method (error estimate), if adaptive
+    doc: str = ""
+
+    @property
+    def stages(self) -> int:
+        return len(self.b)
+
+    @property
+    def adaptive(self) -> bool:
+        return self.b_err is not None
+
+
+INTEGRATORS: dict[str, Tableau] = {}
+
+
+def register(t: Tableau) -> Tableau:
+    INTEGRATORS[t.name] = t
+    return t
+
+
+register(Tableau("euler", 1, ((),), (1.0,), (0.0,), doc="forward Euler (seed §3)"))
+register(Tableau("rk2", 2, ((), (1.0,)), (0.5, 0.5), (0.0, 1.0), doc="Heun (explicit trapezoid)"))
+register(Tableau("rk3", 3, ((), (1.0,), (0.25, 0.25)), (1 / 6, 1 / 6, 2 / 3), (0.0, 1.0, 0.5),
+                 doc="SSP RK3 (Shu-Osher)"))
+register(Tableau("rk4", 4, ((), (0.5,), (0.0, 0.5), (0.0, 0.0, 1.0)), (1 / 6, 1 / 3, 1 / 3, 1 / 6),
+                 (0.0, 0.5, 0.5, 1.0), doc="classical RK4"))
+_bs_b = (2 / 9, 1 / 3, 4 / 9, 0.0)
+_bs_bhat = (7 / 24, 1 / 4, 1 / 3, 1 / 8)
+register(Tableau("rk23", 3, ((), (0.5,), (0.0, 0.75), (2 / 9, 1 / 3, 4 / 9)), _bs_b, (0.0, 0.5, 0.75, 1.0),
+                 b_err=tuple(p - q for p, q in zip(_bs_b, _bs_bhat)), doc="Bogacki-Shampine 3(2), adaptive"))
+
+
+class Stepper:
+    """One explicit RK step with arrays allocated once: step(f, x, t, dt, out)."""
+
+    def __init__(self, tableau: Tableau, n: int, vec3, device, kernels):
+        self.tableau = tableau
+        self.k = [wp.zeros(n, dtype=vec3, device=device) for _ in range(tableau.stages)]
+        self.tmp = wp.zeros(n, dtype=vec3, device=device)
+        self.err = wp.zeros(n, dtype=vec3, device=device) if tableau.adaptive else None
+        self.kern = kernels
+        self.scalar = vec3._wp_scalar_type_
+        self.evaluations = 0
+
+    def step(self, f, x, t: float, dt: float, out):
+        """out = x advanced by dt; if adaptive, self.err holds the local error estimate (same units)."""
+        from .kernels import advect
+
+        tb, k, s = self.tableau, self.k, self.scalar
+        for i in range(tb.stages):
+            if i == 0:
+                xs = x
+            else:
+                xs = self.tmp
+                advect.launch_axpy(self.kern, x, s(dt * tb.a[i][0]), k[0], xs)
+                for j in range(1, i):
+                    if tb.a[i][j] != 0.0:
+                        advect.launch_accumulate(self.kern, xs, s(dt * tb.a[i][j]), k[j])
+            f(xs, t + tb.c[i] * dt, k[i])
+            self.evaluations += 1
+        advect.launch_axpy(self.kern, x, s(dt * tb.b[0]), k[0], out)
+        for i in range(1, tb.stages):
+            if tb.b[i] != 0.0:
+                advect.launch_accumulate(self.kern, out, s(dt * tb.b[i]), k[i])
+        if tb.adaptive:
+            self.err.zero_()
+            for i in range(tb.stages):
+                if tb.b_err[i] != 0.0:
+                    advect.launch_accumulate(self.kern, self.err, s(dt * tb.b_err[i]), k[i])
+
+
+def observed_order(errors, hs) -> np.ndarray:
+    """Observed orders log(e_i / e_{i+1}) / log(h_i / h_{i+1})."""
+    e = np.asarray(errors, dtype=np.float64)
+    h = np.asarray(hs, dtype=np.float64)
+    return np.log(e[:-1] / e[1:]) / np.log(h[:-1] / h[1:])

@@ -1,0 +1,79 @@
+"""First-order small-deformation theory of Barthes-Biesel & Rallison (1981), seed §4.1 (eqs. 4.1-4.4).
+
+Material points of a spherical capsule (radius a) in simple shear u = k (y, 0, 0):
+  x = x' + K(t) [y', x', 0] + 2 I(t) (x' y' / (a |x'|)) [x', y', 0],   dx'/dt = (k/2) [[0,1,0],[-1,0,0],[0,0,0]] x'
+  dK/dt = 5/(2 lam + 3) (1/2 + L/5 + (2/5)(3 lam + 2)/(19 lam + 16) M),   dI/dt = 2/(19 lam + 16) M
+  L = [4 (a2 + a3) J - (6 a2 + 10 a3) K] / (mu k a),  M = [-4 (a1 + 2 a2 + 2 a3) J + (12 a2 + 16 a3) K] / (mu k a)
+with J = I + K and time in 1/k. On the xy-trace r = a [1 + J sin 2 phi] to first order, so the theory's
+D_xy = J(t) at inclination pi/4; at steady state (lam = 1, law 2.13) D_xy = 25 G / 4.
+
+With the flow stopped the same system without the 1/2 decays with two rates; in units mu a/(E h)
+the relaxation times are 12.08 and 1.358 for lam = 1 and the seed's law (seed §4.8 quotes 12.1 and 1.36).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from . import laws
+
+
+def _coefficients(G: float, law: str = "seed", C: float = 1.0, lam: float = 1.0):
+    a1, a2, a3 = laws.get(law).alphas(G, C)  # in units mu k a
+    # d/dt [K, I] = A [K, I] + b * rate   (J = I + K)
+    # L = cLK K + cLI I,  M = cMK K + cMI I
+    cLK = 4 * (a2 + a3) - (6 * a2 + 10 * a3)
+    cLI = 4 * (a2 + a3)
+    cMK = -4 * (a1 + 2 * a2 + 2 * a3) + (12 * a2 + 16 * a3)
+    cMI = -4 * (a1 + 2 * a2 + 2 * a3)
+    pK = 5.0 / (2 * lam + 3)
+    qM = 0.4 * (3 * lam + 2) / (19 * lam + 16)
+    r = 2.0 / (19 * lam + 16)
+    A = np.array([[pK * (cLK / 5 + qM * cMK), pK * (cLI / 5 + qM * cMI)], [r * cMK, r * cMI]])
+    b = np.array([pK * 0.5, 0.0])
+    return A, b
+
+
+def linear_theory(t, G: float, law: str = "seed", C: float = 1.0, lam: float = 1.0, rate=None, y0=(0.0, 0.0)):
+    """K(t), I(t) and D_xy = J(t) = K + I at times t (units 1/k). `rate(t)` is k(t)/k (default 1)."""
+    t = np.asarray(t, dtype=np.float64)
+    A, b = _coefficients(G, law, C, lam)
+    rate = (lambda s: 1.0) if rate is None else rate
+
+    def rhs(s, y):
+        return A @ y + b * rate(s)
+
+    sol = solve_ivp(rhs, (0.0, float(t.max()) if t.size else 0.0), np.asarray(y0, float), t_eval=np.sort(t),
+                    rtol=1e-11, atol=1e-13, method="LSODA")
+    order = np.argsort(t)
+    K = np.empty_like(t)
+    I = np.empty_like(t)
+    K[order], I[order] = sol.y[0], sol.y[1]
+    return K, I, K + I
+
+
+def D_theory(t, G: float, **kw):
+    return linear_theory(t, G, **kw)[2]
+
+
+def D_steady(G: float, law: str = "seed", C: float = 1.0, lam: float = 1.0) -> float:
+    A, b = _coefficients(G, law, C, lam)
+    K, I = np.linalg.solve(A, -b)
+    return float(K + I)
+
+
+def relaxation_times(law: str = "seed", C: float = 1.0, lam: float = 1.0):
+    """The two relaxation times of the linear theory, in units mu a / (E h) (slow first)."""
+    A, _ = _coefficients(1.0, law, C, lam)  # G = 1: time unit 1/k = mu a / (E h)
+    ev = np.linalg.eigvals(A)
+    return tuple(sorted((-1.0 / ev.real).tolist(), reverse=True))
+
+
+def thickness_theory(phi, t, G: float, **kw):
+    """h'/h = 1/(l1 l2) around the xy-trace: ln(l1 l2) = 2 x'y' (2J - 3K) / a^2 (seed §4.6).
+
+    phi is the angle of the material point x' on the trace (x' = (cos phi, sin phi, 0))."""
+    K, I, J = linear_theory(np.atleast_1d(t), G, **kw)
+    phi = np.asarray(phi)
+    return np.exp(-np.sin(2 * phi) * (2 * J[-1] - 3 * K[-1]))
