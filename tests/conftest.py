@@ -19,7 +19,8 @@ def cuda_available() -> bool:
     return any(d.is_cuda for d in wp.get_devices())
 
 
-DEVICES = ["cpu"] + (["cuda:0"] if cuda_available() else [])
+# a CUDA-only Warp build (as packed for the GPU hosts) has no CPU compiler: test cuda:0 alone there
+DEVICES = (["cpu"] if wp.is_cpu_available() else []) + (["cuda:0"] if cuda_available() else [])
 
 
 @pytest.fixture(params=DEVICES)

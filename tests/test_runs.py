@@ -107,12 +107,3 @@ def test_seed_scheme_with_smoothing_runs():
     s, r = run(**{"capsule.grid": [8, 4], "membrane.forces": "seed", "time.integrator": "euler",
                   "time.dt": 0.01, "time.t_end": 0.2, "numerics.smoothing": True})
     assert np.isfinite(s.series("D_xy")).all()
-
-
-@pytest.mark.gpu
-def test_cpu_and_cuda_agree_fp64():
-    finals = []
-    for dev in ("cpu", "cuda:0"):
-        s, _ = run(dev, **{"capsule.grid": [16, 8], "time.dt": 0.01, "time.t_end": 0.2, "output.every": 5})
-        finals.append(s.state.x.numpy())
-    np.testing.assert_allclose(finals[0], finals[1], atol=1e-12)

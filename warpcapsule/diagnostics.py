@@ -122,10 +122,39 @@ def centroids(x: np.ndarray, tris, weight, tri_start):
     return C / V[:, None]
 
 
+def sawtooth(x: np.ndarray, rings: np.ndarray, meridians: np.ndarray) -> float:
+    """Grid-scale (node-to-node) oscillation of the node positions, relative to the capsule size.
+
+    For every xi-line (ring, N nodes) and every great circle made of two opposite eta-lines (2M
+    nodes), the Nyquist component |sum_j (-1)^j x_j| / n of the node positions, i.e. the amplitude
+    of the highest mode the loop can carry, divided by the loop's rms distance from its centroid;
+    the maximum over loops. A smooth shape gives ~1e-16 (plus the mode's exponentially small
+    content); the seed's sawtooth instability grows it. Loops with an odd node count are skipped.
+    """
+    loops = [r for r in rings]
+    N = meridians.shape[0]
+    if N % 2 == 0:
+        for j in range(N // 2):
+            loops.append(np.concatenate([meridians[j], meridians[j + N // 2][-2:0:-1]]))
+    worst = 0.0
+    for loop in loops:
+        n = len(loop)
+        if n % 2:
+            continue
+        p = x[loop]
+        sign = (-1.0) ** np.arange(n)
+        nyq = np.linalg.norm((sign[:, None] * p).sum(axis=0)) / n
+        c = p.mean(axis=0)
+        size = np.sqrt(np.mean(np.sum((p - c) ** 2, axis=1)))
+        if size > 0:
+            worst = max(worst, nyq / size)
+    return worst
+
+
 class Diagnostics:
     """Per-frame scalars for every capsule of a model."""
 
-    names = ("D_xy", "theta", "volume", "area", "umax", "L", "B")
+    names = ("D_xy", "theta", "volume", "area", "umax", "L", "B", "sawtooth")
 
     def __init__(self, model):
         self.model = model
@@ -146,6 +175,7 @@ class Diagnostics:
             pts = trace_points(x, mesh.meridians[c], cen[c, 2])
             D, th, L, B, _ = deformation(pts)
             out["D_xy"][c], out["theta"][c], out["L"][c], out["B"][c] = D, th, L, B
+            out["sawtooth"][c] = sawtooth(x, mesh.rings[c], mesh.meridians[c])
             if u is not None:
                 n0, n1 = mesh.capsule_node_start[c], mesh.capsule_node_start[c + 1]
                 out["umax"][c] = np.linalg.norm(u[n0:n1], axis=1).max()

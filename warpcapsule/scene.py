@@ -17,8 +17,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import tomli_w
-
 from . import laws
 
 
@@ -106,7 +104,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "numerics": {
         "near_rings": Key(2, int, "element rings around a target that get the refined rule (energy forces)",
                           (0, 1, 2, 3)),
-        "near_levels": Key(2, int, "subdivision levels of the refined rule (4^L sub-triangles)", (0, 1, 2, 3)),
+        "near_levels": Key(1, int, "subdivision levels of the refined rule (4^L sub-triangles)", (0, 1, 2, 3)),
         "polar_points": Key(6, int, "Gauss-Legendre points of the polar rule (seed: 4 or 6)",
                             check=lambda v: None if 2 <= v <= 32 else "must be in 2..32"),
         "membrane_refine": Key(1, int, "energy forces: sum the membrane energy on a grid refined this many times by "
@@ -124,6 +122,32 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "frames": Key(True, bool, "write node positions /frames/x each frame"),
     },
 }
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(k) for k in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + "}"
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+def dumps(d: dict) -> str:
+    """TOML text of a scene dictionary (sections of scalars and lists; capsule may be an array)."""
+    out = []
+    for sec, body in d.items():
+        tables = body if isinstance(body, list) else [body]
+        for tab in tables:
+            out.append(f"[[{sec}]]" if isinstance(body, list) else f"[{sec}]")
+            out += [f"{k} = {_toml_value(v)}" for k, v in tab.items()]
+            out.append("")
+    return "\n".join(out)
 
 
 def _thaw(v):
@@ -170,7 +194,7 @@ class Scene:
         return d
 
     def to_toml(self) -> str:
-        return tomli_w.dumps(self.to_dict())
+        return dumps(self.to_dict())
 
     def replace(self, **overrides) -> "Scene":
         """A new validated scene with dotted overrides, e.g. replace(**{"membrane.G": 0.1})."""

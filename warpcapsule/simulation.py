@@ -47,6 +47,27 @@ class StopRun(Exception):
         self.advice = advice
 
 
+def sawtooth_limit(limit: float = 0.05):
+    """A frame check: stop once the grid-scale oscillation exceeds `limit` of the capsule size."""
+
+    def check(sim, d):
+        worst = float(np.max(d["sawtooth"]))
+        if worst > limit:
+            raise StopRun(f"grid-scale (sawtooth) oscillation {worst:.3g} above {limit:g} of the capsule size",
+                          "use the energy-consistent forces, a smaller dt, or numerics.smoothing = true")
+
+    return check
+
+
+def deformation_limit(limit: float = 0.95):
+    def check(sim, d):
+        if float(np.max(d["D_xy"])) > limit:
+            raise StopRun(f"D_xy {float(np.max(d['D_xy'])):.3f} above {limit:g}: the grid no longer resolves the shape",
+                          "use a finer capsule.grid")
+
+    return check
+
+
 def check_finite(sim, x: np.ndarray):
     if not np.all(np.isfinite(x)):
         bad = int(np.argmax(~np.all(np.isfinite(x), axis=1)))
@@ -55,7 +76,7 @@ def check_finite(sim, x: np.ndarray):
 
 class Simulation:
     def __init__(self, model, path=None, progress: bool = False, checks=None, meta: dict | None = None,
-                 frame_callbacks=()):
+                 frame_callbacks=(), frame_checks=()):
         self.model = model
         sc = model.scene
         self.scene = sc
@@ -75,9 +96,10 @@ class Simulation:
         self.checks = [check_finite] if checks is None else list(checks)
         self.meta = meta or {}
         self.frame_callbacks = list(frame_callbacks)
+        self.frame_checks = list(frame_checks)
         self.t = 0.0
         self.step_count = 0
-        self.history = {k: [] for k in ("t", "D_xy", "theta", "volume", "area", "umax")}
+        self.history = {k: [] for k in ("t", "D_xy", "theta", "volume", "area", "umax", "sawtooth")}
         self.writer = None
 
     # -- frames -----------------------------------------------------------------------------
@@ -95,6 +117,8 @@ class Simulation:
             arrays.update(cb(self, x, u) or {})
         if self.writer is not None:
             self.writer.write_frame(self.t, self.step_count, d, arrays)
+        for chk in self.frame_checks:
+            chk(self, d)
         return d
 
     # -- loop ------------------------------------------------------------------------------

@@ -101,3 +101,26 @@ def observed_order(errors, hs) -> np.ndarray:
     e = np.asarray(errors, dtype=np.float64)
     h = np.asarray(hs, dtype=np.float64)
     return np.log(e[:-1] / e[1:]) / np.log(h[:-1] / h[1:])
+
+
+# Stability region of each tableau on the negative real axis: |R(z)| <= 1 for z in [-r, 0]
+REAL_AXIS_LIMIT = {"euler": 2.0, "rk2": 2.0, "rk3": 2.5127, "rk4": 2.7853, "rk23": 2.5127}
+# Spectral radius of the velocity linearised at rest, rho = C_RHO / (G h_min), with h_min the
+# smallest node spacing (the azimuthal spacing next to a pole, 2 pi sin(pi / M) / N); C_RHO
+# measured with `warpcapsule stability` on 8x4, 16x8, 24x12 (0.27, 0.36, 0.38 for the energy forces;
+# 0.14, 0.16, 0.18 for the seed's); the grid-scale elastic modes set it: force ~ Eh per unit
+# displacement, mobility ~ 1 / (mu h), so rho ~ Eh / (mu h_min).
+C_RHO = {"energy": 0.40, "seed": 0.18}
+
+
+def min_spacing(N: int, M: int, aspect: float = 1.0) -> float:
+    """Smallest node spacing of the N x M grid on a unit-volume sphere (spheroids: scaled by the
+    smaller semi-axis)."""
+    return 2.0 * np.pi * np.sin(np.pi / M) / N * min(1.0, aspect ** (-2.0 / 3.0), aspect ** (1.0 / 3.0))
+
+
+def explicit_dt_limit(N: int, M: int, G: float, forces: str = "energy", integrator: str = "rk2",
+                      aspect: float = 1.0) -> float:
+    """Estimate of the largest stable k dt of an explicit integrator: r / rho (see C_RHO)."""
+    rho = C_RHO[forces] / (G * min_spacing(N, M, aspect))
+    return REAL_AXIS_LIMIT[integrator] / rho

@@ -1,0 +1,171 @@
+"""Reproduce the seed's Fig. 4 (D_xy against kt) and Fig. 6 (D_inf against G) for spherical capsules.
+
+Runs the paper's own scheme (forces = "seed", Euler, 16 x 8 as in the paper) for
+G = 0.0125, 0.025, 0.05, 0.1, 0.2, 1, records where its grid-scale (sawtooth) oscillation starts
+(the indicator of warpcapsule.diagnostics.sawtooth passing 1e-3 of the capsule size) and stops a run
+once it passes 5e-2; and the same G with the stable energy-consistent scheme on finer grids. Writes
+  fig4.png, fig6.png, seed_table.md, seed_table.csv, runs.npz
+into --out. D_inf of a seed run is its plateau: D_xy at the sawtooth onset (or at the end); of an
+energy run the mean of D_xy over the last unit of kt (with the spread over that window).
+
+    python scripts/seed_figures.py --out docs/figures/seed            # ~10 min on 2 CPU cores
+    python scripts/seed_figures.py --quick --out /tmp/seed-quick        # seconds (smoke test)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from warpcapsule import model as mdl
+from warpcapsule import scene as sc
+from warpcapsule import simulation as sim
+from warpcapsule import stepper as stp
+from warpcapsule import theory
+
+G_VALUES = (0.0125, 0.025, 0.05, 0.1, 0.2, 1.0)
+SEED_DINF = {0.0125: 0.078, 0.025: 0.156, 0.05: 0.27, 0.1: 0.40, 0.2: 0.53}  # seed §4.3
+ONSET = 1e-3
+
+
+def run_case(G, grid, forces, dt, t_end, integrator, device):
+    scene = sc.from_dict({
+        "capsule": {"grid": list(grid)},
+        "membrane": {"G": G, "forces": forces},
+        "time": {"dt": dt, "t_end": t_end, "integrator": integrator},
+        "output": {"every": max(1, int(round(0.05 / dt))), "frames": False},
+    })
+    m = mdl.Model.from_scene(scene, device=device)
+    s = sim.Simulation(m, frame_checks=[sim.sawtooth_limit(5e-2), sim.deformation_limit(0.95)])
+    r = s.run()
+    t, D, th, saw = s.series("t"), s.series("D_xy"), s.series("theta"), s.series("sawtooth")
+    on = np.nonzero(saw > ONSET)[0]
+    onset = float(t[on[0]]) if on.size else None
+    return dict(G=G, grid=list(grid), forces=forces, dt=dt, integrator=integrator, t=t, D=D, theta=th, saw=saw,
+                onset=onset, status=r.status, reason=r.reason, wall=r.wall_time, steps=r.steps)
+
+
+def plateau(case):
+    t, D = case["t"], case["D"]
+    if case["forces"] == "seed":
+        k = np.searchsorted(t, case["onset"]) if case["onset"] is not None else len(t) - 1
+        k = min(k, len(t) - 1)
+        return float(D[k]), float("nan")
+    sel = t >= t[-1] - 1.0
+    return float(D[sel].mean()), float(D[sel].max() - D[sel].min())
+
+
+def stable_dt(G, grid, forces, integrator="rk2"):
+    """Half the estimated explicit limit (warpcapsule.stepper.explicit_dt_limit)."""
+    return 0.5 * stp.explicit_dt_limit(grid[0], grid[1], G, forces, integrator)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--out", default="docs/figures/seed")
+    p.add_argument("--seed-grid", default="16x8")
+    p.add_argument("--energy-grids", default="16x8,32x16")
+    p.add_argument("--t-end", type=float, default=4.0)
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--quick", action="store_true", help="two values of G, short runs (a smoke test)")
+    a = p.parse_args(argv)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    Gs = (0.05, 1.0) if a.quick else G_VALUES
+    t_end = 0.3 if a.quick else a.t_end
+    grid_of = lambda s: tuple(int(v) for v in s.split("x"))  # noqa: E731
+    cases = []
+    t0 = time.perf_counter()
+    for G in Gs:
+        g = grid_of(a.seed_grid)
+        dt = min(0.005, stable_dt(G, g, "seed", "euler")) if G >= 0.05 else 0.002
+        cases.append(run_case(G, g, "seed", dt, t_end, "euler", a.device))
+        print(f"seed   G={G:<7} {g}: {cases[-1]['status']:9s} onset {cases[-1]['onset']} plateau {plateau(cases[-1])[0]:.4f}"
+              f" ({cases[-1]['wall']:.1f} s)", flush=True)
+        for eg in a.energy_grids.split(","):
+            g = grid_of(eg)
+            dt = min(0.01, stable_dt(G, g, "energy"))
+            cases.append(run_case(G, g, "energy", dt, t_end + (2.0 if not a.quick else 0.0), "rk2", a.device))
+            print(f"energy G={G:<7} {g}: {cases[-1]['status']:9s} D_inf {plateau(cases[-1])[0]:.4f}"
+                  f" ({cases[-1]['wall']:.1f} s)", flush=True)
+    write_outputs(cases, out)
+    print(f"wrote {out} in {time.perf_counter() - t0:.0f} s")
+
+
+def write_outputs(cases, out: Path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    np.savez(out / "runs.npz", **{f"case{i}_{k}": v for i, c in enumerate(cases) for k, v in c.items()
+                                  if isinstance(v, np.ndarray)},
+             meta=json.dumps([{k: v for k, v in c.items() if not isinstance(v, np.ndarray)} for c in cases]))
+    Gs = sorted({c["G"] for c in cases})
+    colors = dict(zip(Gs, plt.cm.viridis(np.linspace(0, 0.9, len(Gs)))))
+    fig, ax = plt.subplots(1, 2, figsize=(12, 4.5))
+    for c in cases:
+        ls = "-" if c["forces"] == "seed" else ("--" if c["grid"][0] <= 16 else "-.")
+        lab = f"G={c['G']:g} {c['forces']} {c['grid'][0]}x{c['grid'][1]}"
+        ax[0].plot(c["t"], c["D"], ls, color=colors[c["G"]], lw=1.2, label=lab)
+        if c["forces"] == "seed" and c["onset"] is not None:
+            k = np.searchsorted(c["t"], c["onset"])
+            ax[0].plot(c["t"][k], c["D"][k], "x", color=colors[c["G"]], ms=8)
+        ax[1].semilogy(c["t"], np.maximum(c["saw"], 1e-17), ls, color=colors[c["G"]], lw=1.0)
+    tt = np.linspace(0, max(c["t"][-1] for c in cases), 300)
+    for G in Gs:
+        if G <= 0.2:
+            ax[0].plot(tt, theory.D_theory(tt, G), ":", color=colors[G], lw=1)
+    ax[0].set_xlabel("kt")
+    ax[0].set_ylabel("D_xy")
+    ax[0].set_ylim(0, 1)
+    ax[0].set_title("Fig. 4: seed scheme (solid, x = sawtooth onset), energy scheme (dashed), linear theory (dotted)",
+                    fontsize=8)
+    ax[0].legend(fontsize=5, ncol=2)
+    ax[1].axhline(ONSET, color="k", lw=0.5)
+    ax[1].set_xlabel("kt")
+    ax[1].set_ylabel("sawtooth indicator")
+    ax[1].set_title("grid-scale oscillation (Nyquist mode / size)", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "fig4.png", dpi=140)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(5.5, 4.5))
+    gg = np.linspace(0, 0.22, 50)
+    ax.plot(gg, 25 * gg / 4, "k:", label="first-order theory 25G/4")
+    ax.plot(list(SEED_DINF), list(SEED_DINF.values()), "ks", mfc="none", label="seed (paper)")
+    for key in sorted({(c["forces"], tuple(c["grid"])) for c in cases}):
+        sel = [c for c in cases if (c["forces"], tuple(c["grid"])) == key and c["G"] <= 0.2]
+        ax.plot([c["G"] for c in sel], [plateau(c)[0] for c in sel], "o-" if key[0] == "energy" else "^-",
+                label=f"{key[0]} {key[1][0]}x{key[1][1]}")
+    ax.set_xlabel("G")
+    ax.set_ylabel("D_inf")
+    ax.set_title("Fig. 6: asymptotic deformation", fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "fig6.png", dpi=140)
+    plt.close(fig)
+
+    rows = ["| G | scheme | grid | dt | D_inf (plateau) | spread last kt | sawtooth onset kt | outcome | seed paper | 25G/4 | wall s |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    csv = ["G,scheme,grid,dt,D_inf,spread,onset,status,paper,theory,wall"]
+    for c in sorted(cases, key=lambda c: (c["G"], c["forces"] != "seed", c["grid"][0])):
+        d, spread = plateau(c)
+        onset = f"{c['onset']:.2f}" if c["onset"] is not None else "none"
+        paper = SEED_DINF.get(c["G"], float("nan"))
+        outcome = c["status"] if c["status"] == "completed" else "stopped: " + c["reason"].split(" at step")[0]
+        g = f"{c['grid'][0]}x{c['grid'][1]}"
+        rows.append(f"| {c['G']:g} | {c['forces']} | {g} | {c['dt']:.4g} | {d:.4f} | {spread:.4f} | {onset} | "
+                    f"{outcome} | {paper:.3g} | {25 * c['G'] / 4:.4f} | {c['wall']:.0f} |")
+        csv.append(f"{c['G']},{c['forces']},{g},{c['dt']},{d},{spread},{c['onset']},{c['status']},{paper},"
+                   f"{25 * c['G'] / 4},{c['wall']}")
+    (out / "seed_table.md").write_text("\n".join(rows) + "\n")
+    (out / "seed_table.csv").write_text("\n".join(csv) + "\n")
+
+
+if __name__ == "__main__":
+    main()
