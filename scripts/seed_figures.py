@@ -5,8 +5,10 @@ G = 0.0125, 0.025, 0.05, 0.1, 0.2, 1, records where its grid-scale (sawtooth) os
 (the indicator of warpcapsule.diagnostics.sawtooth passing 1e-3 of the capsule size) and stops a run
 once it passes 5e-2; and the same G with the stable energy-consistent scheme on finer grids. Writes
   fig4.png, fig6.png, seed_table.md, seed_table.csv, runs.npz
-into --out. D_inf of a seed run is its plateau: D_xy at the sawtooth onset (or at the end); of an
-energy run the mean of D_xy over the last unit of kt (with the spread over that window).
+into --out (--replot rewrites them from runs.npz). D_inf of a seed run is its plateau: D_xy where it
+changes slowest (smallest |dD/dt| after kt = 0.5) before the sawtooth indicator passes 1e-2 (visibly
+spoiled); of an energy run the mean of D_xy over the last unit of kt (with the spread over that
+window). G = 1 elongates without end: its "D_inf" is the value at the end of the run.
 
     python scripts/seed_figures.py --out docs/figures/seed            # ~10 min on 2 CPU cores
     python scripts/seed_figures.py --quick --out /tmp/seed-quick        # seconds (smoke test)
@@ -29,7 +31,8 @@ from warpcapsule import theory
 
 G_VALUES = (0.0125, 0.025, 0.05, 0.1, 0.2, 1.0)
 SEED_DINF = {0.0125: 0.078, 0.025: 0.156, 0.05: 0.27, 0.1: 0.40, 0.2: 0.53}  # seed §4.3
-ONSET = 1e-3
+ONSET = 1e-3  # sawtooth "starts": Nyquist mode above 0.1 % of the capsule size
+SPOILED = 1e-2  # and visibly spoils the shape above 1 %
 
 
 def run_case(G, grid, forces, dt, t_end, integrator, device):
@@ -52,8 +55,13 @@ def run_case(G, grid, forces, dt, t_end, integrator, device):
 def plateau(case):
     t, D = case["t"], case["D"]
     if case["forces"] == "seed":
-        k = np.searchsorted(t, case["onset"]) if case["onset"] is not None else len(t) - 1
-        k = min(k, len(t) - 1)
+        bad = np.nonzero(case["saw"] > SPOILED)[0]
+        end = bad[0] if bad.size else len(t)
+        rate = np.abs(np.gradient(D, t))
+        ok = np.nonzero((t > 0.5) & (np.arange(len(t)) < end))[0]
+        if not ok.size:
+            return float(D[max(end - 1, 0)]), float("nan")
+        k = ok[np.argmin(rate[ok])]
         return float(D[k]), float("nan")
     sel = t >= t[-1] - 1.0
     return float(D[sel].mean()), float(D[sel].max() - D[sel].min())
@@ -72,9 +80,14 @@ def main(argv=None):
     p.add_argument("--t-end", type=float, default=4.0)
     p.add_argument("--device", default="cpu")
     p.add_argument("--quick", action="store_true", help="two values of G, short runs (a smoke test)")
+    p.add_argument("--replot", action="store_true", help="rewrite the figures and tables from OUT/runs.npz")
     a = p.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
+    if a.replot:
+        write_outputs(load_cases(out / "runs.npz"), out)
+        print(f"rewrote {out}")
+        return
     Gs = (0.05, 1.0) if a.quick else G_VALUES
     t_end = 0.3 if a.quick else a.t_end
     grid_of = lambda s: tuple(int(v) for v in s.split("x"))  # noqa: E731
@@ -94,6 +107,18 @@ def main(argv=None):
                   f" ({cases[-1]['wall']:.1f} s)", flush=True)
     write_outputs(cases, out)
     print(f"wrote {out} in {time.perf_counter() - t0:.0f} s")
+
+
+def load_cases(path):
+    z = np.load(path, allow_pickle=False)
+    meta = json.loads(str(z["meta"]))
+    cases = []
+    for i, m in enumerate(meta):
+        c = dict(m)
+        for k in ("t", "D", "theta", "saw"):
+            c[k] = z[f"case{i}_{k}"]
+        cases.append(c)
+    return cases
 
 
 def write_outputs(cases, out: Path):
@@ -150,18 +175,21 @@ def write_outputs(cases, out: Path):
     fig.savefig(out / "fig6.png", dpi=140)
     plt.close(fig)
 
-    rows = ["| G | scheme | grid | dt | D_inf (plateau) | spread last kt | sawtooth onset kt | outcome | seed paper | 25G/4 | wall s |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
-    csv = ["G,scheme,grid,dt,D_inf,spread,onset,status,paper,theory,wall"]
+    rows = ["| G | scheme | grid | dt | D_inf (plateau) | spread last kt | sawtooth onset kt (1e-3) | spoiled kt (1e-2) | "
+            "outcome | seed paper | 25G/4 | wall s |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    csv = ["G,scheme,grid,dt,D_inf,spread,onset,spoiled,status,paper,theory,wall"]
     for c in sorted(cases, key=lambda c: (c["G"], c["forces"] != "seed", c["grid"][0])):
         d, spread = plateau(c)
         onset = f"{c['onset']:.2f}" if c["onset"] is not None else "none"
+        bad = np.nonzero(c["saw"] > SPOILED)[0]
+        spoiled = f"{c['t'][bad[0]]:.2f}" if bad.size else "none"
         paper = SEED_DINF.get(c["G"], float("nan"))
         outcome = c["status"] if c["status"] == "completed" else "stopped: " + c["reason"].split(" at step")[0]
         g = f"{c['grid'][0]}x{c['grid'][1]}"
-        rows.append(f"| {c['G']:g} | {c['forces']} | {g} | {c['dt']:.4g} | {d:.4f} | {spread:.4f} | {onset} | "
+        rows.append(f"| {c['G']:g} | {c['forces']} | {g} | {c['dt']:.4g} | {d:.4f} | {spread:.4f} | {onset} | {spoiled} | "
                     f"{outcome} | {paper:.3g} | {25 * c['G'] / 4:.4f} | {c['wall']:.0f} |")
-        csv.append(f"{c['G']},{c['forces']},{g},{c['dt']},{d},{spread},{c['onset']},{c['status']},{paper},"
+        csv.append(f"{c['G']},{c['forces']},{g},{c['dt']},{d},{spread},{c['onset']},{spoiled},{c['status']},{paper},"
                    f"{25 * c['G'] / 4},{c['wall']}")
     (out / "seed_table.md").write_text("\n".join(rows) + "\n")
     (out / "seed_table.csv").write_text("\n".join(csv) + "\n")

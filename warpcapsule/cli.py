@@ -3,6 +3,7 @@
     warpcapsule run [SCENE] -o OUT.h5 [--device cpu|cuda:0] [--precision fp64|fp32] [--set membrane.G=0.1 ...]
     warpcapsule check SCENE            validate a scene and print it with every default filled in
     warpcapsule stability SCENE        eigenvalues of the velocity linearised about the unstressed shape
+    warpcapsule report OUT.h5          figures and a markdown summary of a run
 SCENE is a TOML file or the name of a bundled scene (default, seed, spheroid, ...).
 """
 
@@ -98,6 +99,14 @@ def cmd_stability(args) -> int:
     return 0 if sp.n_unstable == 0 else 4
 
 
+def cmd_report(args) -> int:
+    from . import report
+
+    for p in report.write_report(args.run, args.out):
+        print(f"wrote {p}")
+    return 0
+
+
 def main(argv=None) -> int:
     from . import scene as sc
 
@@ -124,6 +133,11 @@ def main(argv=None) -> int:
     q = sub.add_parser("stability", help="linear stability about the unstressed shape")
     scene_args(q)
     q.set_defaults(func=cmd_stability)
+
+    q = sub.add_parser("report", help="figures and a markdown summary of a run")
+    q.add_argument("run", help="OUT.h5 of a run")
+    q.add_argument("--out", default=None, help="folder for the report (default: OUT_report/ beside OUT.h5)")
+    q.set_defaults(func=cmd_report)
 
     args = p.parse_args(argv)
     try:

@@ -106,7 +106,7 @@ def triangle_reference(X, tris, weight):
 
 def refined_membrane(mesh):
     """Tables of the refined membrane grid of every capsule (see grid.refinement)."""
-    tris, w, cap, starts, idxs, ws = [], [], [], [np.zeros(1, np.int64)], [], []
+    tris, w, cap, starts, idxs, ws, c2f = [], [], [], [np.zeros(1, np.int64)], [], [], []
     fine_off, nnz = 0, 0
     Xf = []
     for c, g in enumerate(mesh.grids):
@@ -137,6 +137,8 @@ def refined_membrane(mesh):
         Xf_c = np.zeros((gf.n_nodes, 3))
         np.add.at(Xf_c, S_rows, wt[:, None] * Xc[idx])
         Xf.append(Xf_c)
+        c2f.append(np.array([gridmod.node_index(2 * g.N, 2 * g.M, 2 * i, 2 * j) for i, j in
+                             [(0, 0)] + [(i, j) for i in range(1, g.M) for j in range(g.N)] + [(g.M, 0)]]) + fine_off)
         fine_off += gf.n_nodes
     tris = np.concatenate(tris)
     w = np.concatenate(w)
@@ -147,7 +149,8 @@ def refined_membrane(mesh):
     t_start, t_idx, t_w = gridmod.csr_transpose(start, idx, wt, mesh.n_nodes)
     nt_start, nt = gridmod.node_triangles(Xf.shape[0], tris)
     ref, det0 = triangle_reference(Xf, tris, w)
-    return dict(X=Xf, triangles=tris, tri_weight=w, tri_capsule=np.concatenate(cap), S_start=start, S_idx=idx,
+    return dict(X=Xf, triangles=tris, tri_weight=w, tri_capsule=np.concatenate(cap), coarse_to_fine=np.concatenate(c2f),
+                S_start=start, S_idx=idx,
                 S_w=wt, ST_start=t_start, ST_idx=t_idx, ST_w=t_w, node_tri_start=nt_start, node_tri=nt,
                 tri_ref=ref, tri_det0=det0)
 

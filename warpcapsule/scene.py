@@ -120,6 +120,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "output": {
         "every": Key(10, int, "steps between frames", check=lambda v: None if v >= 1 else "must be >= 1"),
         "frames": Key(True, bool, "write node positions /frames/x each frame"),
+        "fields": Key(False, bool, "membrane fields each frame: principal tensions, thickness; along the xy-trace (Fig. 9)"),
+        "stresslet": Key(False, bool, "particle stress tensor (2.15) each frame, two ways; Sigma_xy, N1, N2 (Fig. 11)"),
+        "tank_treading": Key(False, bool, "tank-treading markers on the xy-trace; reduced period T'"),
     },
 }
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import warp as wp
 
+from . import analysis as an
 from . import diagnostics as dg
 from . import stepper as stp
 from .kernels import advect
@@ -97,6 +98,7 @@ class Simulation:
         self.meta = meta or {}
         self.frame_callbacks = list(frame_callbacks)
         self.frame_checks = list(frame_checks)
+        self.analyses = an.analyses_for(self)
         self.t = 0.0
         self.step_count = 0
         self.history = {k: [] for k in ("t", "D_xy", "theta", "volume", "area", "umax", "sawtooth")}
@@ -113,6 +115,10 @@ class Simulation:
         arrays = {}
         if self.scene.output.frames:
             arrays["x"] = x
+        for a in self.analyses:
+            scal, arr = a(self, x, u, d)
+            d.update(scal)
+            arrays.update(arr)
         for cb in self.frame_callbacks:
             arrays.update(cb(self, x, u) or {})
         if self.writer is not None:

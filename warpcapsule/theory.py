@@ -77,3 +77,27 @@ def thickness_theory(phi, t, G: float, **kw):
     K, I, J = linear_theory(np.atleast_1d(t), G, **kw)
     phi = np.asarray(phi)
     return np.exp(-np.sin(2 * phi) * (2 * J[-1] - 3 * K[-1]))
+
+
+def stresslet_theory(t, G: float, **kw):
+    """First-order Sigma_xy / Sigma^S_xy (lambda = 1), Sigma^S_xy = (10/3) pi mu a^3 k.
+
+    Derivation (the seed's eq. 4.5 as printed, -(7/10)(L/2 + M/5), tends to 7/8 instead of 1):
+    at lambda = 1, Sigma = int Delta f x dS = int T dS (divergence theorem, Delta f = -div_s T). To
+    first order T = alpha2 (tr e) P + 2 alpha3 e on the unit sphere, with the strains of the K and I
+    fields of (4.1), e_K = 2K P E P and e_I = 2I (n.E.n) P, E = (e_x e_y + e_y e_x)/2. With
+    int (n.E.n) P dS = -(8 pi/15) E and int P E P dS = (28 pi/15) E,
+        Sigma = (8 pi/15) [(2 alpha2 + 14 alpha3) K - 4 (alpha2 + alpha3) I] E = (8 pi/15)(-5 L - 2 M) E,
+    (L, M of eq. 4.4 with J = I + K), so that
+        Sigma_xy / Sigma^S_xy = -(4/5) (L/2 + M/5).
+    At steady state M = 0 and L = -5/2 (dK/dt = dI/dt = 0), and the ratio is exactly 1, as the seed's
+    text says: the prefactor is 4/5, not 7/10.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    K, I, J = linear_theory(t, G, **kw)
+    law = kw.get("law", "seed")
+    C = kw.get("C", 1.0)
+    a1, a2, a3 = laws.get(law).alphas(G, C)
+    L = 4 * (a2 + a3) * J - (6 * a2 + 10 * a3) * K
+    M = -4 * (a1 + 2 * a2 + 2 * a3) * J + (12 * a2 + 16 * a3) * K
+    return -0.8 * (0.5 * L + 0.2 * M)

@@ -1,0 +1,143 @@
+"""Dilute-suspension rheology and membrane failure indicators against G (seed §4.5-§4.7, Fig. 9, 11).
+
+For G = 0.0125, 0.025, 0.05, 0.1, 0.2 (spheres, seed law, stable scheme): run with fields, stresslet
+and tank-treading on, and tabulate the late-time (last kt) values of
+  Sigma_xy / Sigma^S, N1 / Sigma^S (beside the second-order 14.86 G), N2 / Sigma^S, [mu] = 2.5 Sigma_xy/Sigma^S,
+  T' (from the trace velocity, and from the markers), the mean tangential speed,
+  the largest principal tension on the membrane and where it is, the smallest thickness h'/h and where,
+with positions given as the angle in the xy-plane from the capsule's major axis (counterclockwise)
+and the elevation from the xy-plane. Writes rheology.md, rheology.csv, rheology.png into --out.
+
+    python scripts/rheology_sweep.py --grid 24x12 --out docs/figures/rheology      # ~10 min on 2 CPU cores
+    python scripts/rheology_sweep.py --quick --out /tmp/rheo                         # smoke test
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from warpcapsule import analysis
+from warpcapsule import model as mdl
+from warpcapsule import scene as sc
+from warpcapsule import simulation as sim
+from warpcapsule import stepper as stp
+from warpcapsule import theory
+
+G_VALUES = (0.0125, 0.025, 0.05, 0.1, 0.2)
+
+
+def where(x, k, theta, centroid):
+    """Angle from the major axis in the xy-plane (in units of pi) and elevation (degrees) of node k."""
+    r = x[k] - centroid
+    az = np.arctan2(r[1], r[0]) - theta
+    az = (az + np.pi) % (2 * np.pi) - np.pi
+    el = np.degrees(np.arctan2(r[2], np.hypot(r[0], r[1])))
+    return az / np.pi, el
+
+
+def run(G, grid, t_end, out: Path, device):
+    dt = min(0.01, 0.5 * stp.explicit_dt_limit(grid[0], grid[1], G))
+    steps = int(np.ceil(t_end / dt))
+    dt = t_end / steps
+    every = max(1, int(round(0.1 / dt)))
+    scene = sc.from_dict({"capsule": {"grid": list(grid)}, "membrane": {"G": G},
+                          "time": {"dt": dt, "t_end": t_end},
+                          "output": {"every": every, "fields": True, "stresslet": True, "tank_treading": True}})
+    m = mdl.Model.from_scene(scene, device=device)
+    path = out / f"G{G:g}_{grid[0]}x{grid[1]}.h5"
+    s = sim.Simulation(m, path=path)
+    r = s.run()
+    with h5py.File(path, "r") as f:
+        d = {k: f["diagnostics"][k][...] for k in f["diagnostics"]}
+        t = d["t"]
+        fr = f["frames"]
+        x = fr["x"][-1]
+        Tmax = fr["T_max"][-1]
+        thick = fr["thickness"][-1]
+        mt = fr["t"][...]
+        ma = fr["marker_angle"][...]
+    w = t >= t[-1] - 1.0
+    col = lambda k: d[k][:, 0] if d[k].ndim == 2 else d[k]  # noqa: E731
+    theta = float(col("theta")[-1])
+    cen = d["centroid"][-1, 0] if d["centroid"].ndim == 3 else d["centroid"][-1]
+    kT, kh = int(np.argmax(Tmax)), int(np.argmin(thick))
+    res = dict(G=G, grid=grid, dt=dt, status=r.status, wall=r.wall_time, t=t,
+               D=float(col("D_xy")[w].mean()), theta=theta / np.pi,
+               Sxy=float(col("Sxy")[w].mean()), N1=float(col("N1")[w].mean()), N2=float(col("N2")[w].mean()),
+               Sxy_spread=float(np.ptp(col("Sxy")[w])), AB=float(col("stresslet_AB")[-1]),
+               Tp=float(col("T_prime")[w].mean()), Tp_markers=analysis.marker_period(mt, ma),
+               ut=float(col("u_t_mean")[w].mean()),
+               Tmax=float(Tmax[kT]), Tmax_at=where(x, kT, theta, cen), hmin=float(thick[kh]),
+               hmin_at=where(x, kh, theta, cen), series={k: col(k) for k in ("Sxy", "N1", "N2")})
+    return res
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--grid", default="24x12")
+    ap.add_argument("--t-end", type=float, default=8.0)
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--out", default="docs/figures/rheology")
+    ap.add_argument("--quick", action="store_true")
+    a = ap.parse_args(argv)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    grid = tuple(int(v) for v in a.grid.split("x"))
+    Gs = (0.05, 0.2) if a.quick else G_VALUES
+    t_end = 0.5 if a.quick else a.t_end
+    if a.quick:
+        grid = (8, 4)
+    t0 = time.perf_counter()
+    res = []
+    for G in Gs:
+        res.append(run(G, grid, t_end, out, a.device))
+        r = res[-1]
+        print(f"G={G:<7} D={r['D']:.4f} Sxy={r['Sxy']:.4f} N1={r['N1']:.4f} N2={r['N2']:.4f} T'={r['Tp']:.3f} "
+              f"({r['wall']:.0f} s)", flush=True)
+    rows = ["| G | D_xy | theta/pi | Sigma_xy/Sigma^S | [mu] | N1/Sigma^S | 14.86 G | N2/Sigma^S | T' (velocity) | "
+            "T' (markers) | mean u_t | max tension (az/pi from major axis, elevation deg) | min h'/h (az/pi, elev) | "
+            "|A-B|/|B| |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    csv = ["G,D,theta_over_pi,Sxy,intrinsic_viscosity,N1,N1_second_order,N2,T_prime,T_prime_markers,u_t,T_max,"
+           "T_max_az,T_max_el,h_min,h_min_az,h_min_el,stresslet_AB,grid,dt"]
+    for r in res:
+        rows.append(f"| {r['G']:g} | {r['D']:.4f} | {r['theta']:.4f} | {r['Sxy']:.4f} | {2.5 * r['Sxy']:.3f} | "
+                    f"{r['N1']:.4f} | {14.86 * r['G']:.4f} | {r['N2']:.4f} | {r['Tp']:.3f} | {r['Tp_markers']:.3f} | "
+                    f"{r['ut']:.3f} | {r['Tmax']:.3f} ({r['Tmax_at'][0]:+.2f}, {r['Tmax_at'][1]:+.0f}) | "
+                    f"{r['hmin']:.4f} ({r['hmin_at'][0]:+.2f}, {r['hmin_at'][1]:+.0f}) | {r['AB']:.1e} |")
+        csv.append(",".join(str(v) for v in (r["G"], r["D"], r["theta"], r["Sxy"], 2.5 * r["Sxy"], r["N1"], 14.86 * r["G"],
+                                              r["N2"], r["Tp"], r["Tp_markers"], r["ut"], r["Tmax"], *r["Tmax_at"],
+                                              r["hmin"], *r["hmin_at"], r["AB"], f"{grid[0]}x{grid[1]}", r["dt"])))
+    head = (f"spheres, seed law, energy forces, grid {grid[0]}x{grid[1]}, RK2, dt = min(0.01, half the explicit "
+            f"limit), late-time means over the last kt of kt = {t_end:g}")
+    (out / "rheology.md").write_text(head + "\n\n" + "\n".join(rows) + "\n")
+    (out / "rheology.csv").write_text("\n".join(csv) + "\n")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 3, figsize=(13, 4))
+    for r in res:
+        for a_, k in zip(ax, ("Sxy", "N1", "N2")):
+            a_.plot(r["t"], r["series"][k], label=f"G={r['G']:g}")
+        tt = np.linspace(0, r["t"][-1], 200)
+        ax[0].plot(tt, theory.stresslet_theory(tt, r["G"]), ":", color=ax[0].lines[-1].get_color(), lw=0.8)
+    for a_, k in zip(ax, ("Sigma_xy", "N1", "N2")):
+        a_.set_xlabel("kt")
+        a_.set_ylabel(f"{k} / Sigma^S_xy")
+    ax[0].legend(fontsize=7)
+    fig.suptitle("Fig. 11: particle stress (dotted: first-order theory)")
+    fig.tight_layout()
+    fig.savefig(out / "rheology.png", dpi=130)
+    print((out / "rheology.md").read_text())
+    print(f"total {time.perf_counter() - t0:.0f} s")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,97 @@
+"""Membrane fields, particle stress and tank-treading (warpcapsule/analysis.py), seed §4.4-§4.7.
+
+Rigid-like membrane (G = 0.002): Sigma_xy / Sigma^S -> 1, T' -> 1, and along the xy-trace T1 -> 0 and
+T2 / (mu k a) -> 2.5 sin 2 theta (the rigid-sphere tensions T = 5 mu k a (P E P + (n.E.n) P), which
+satisfy -div_s T = 5 mu E.n, the traction on a freely rotating rigid sphere). Measured with the
+energy scheme, max over the trace (16x8, 24x12, 32x16): |T1| 0.344, 0.125, 0.069; |T2 - 2.5 sin 2t|
+0.368, 0.199, 0.143; Sigma_xy/Sigma^S 1.0287, 1.0125, 1.0068; T' 1.0002, 1.0003, 1.0003.
+"""
+
+import h5py
+import numpy as np
+import pytest
+import warp as wp
+
+from helpers import make_model
+from warpcapsule import analysis, simulation, stepper
+
+
+def rigid_like(grid, forces="energy", t_end=0.2, path=None):
+    G = 0.002
+    dt = 0.5 * stepper.explicit_dt_limit(grid[0], grid[1], G, forces, "rk2")
+    m = make_model(**{"capsule.grid": grid, "membrane.G": G, "membrane.forces": forces, "time.dt": dt,
+                      "time.t_end": t_end, "output.every": 10000, "output.fields": True, "output.stresslet": True,
+                      "output.tank_treading": True})
+    s = simulation.Simulation(m, path=path)
+    r = s.run()
+    assert r.ok, r.reason
+    with h5py.File(path, "r") as f:
+        ang, T1, T2 = (f[f"frames/trace_{k}"][-1] for k in ("angle", "T1", "T2"))
+    return r.final, ang, T1, T2
+
+
+@pytest.mark.parametrize("forces, t1_tol, t2_tol, sxy_tol", [("energy", 0.36, 0.38, 0.032), ("seed", 0.55, 0.3, 0.025)])
+def test_rigid_like_membrane_16x8(tmp_path, forces, t1_tol, t2_tol, sxy_tol):
+    d, ang, T1, T2 = rigid_like([16, 8], forces, path=tmp_path / "r.h5")
+    assert np.abs(T1).max() < t1_tol
+    assert np.abs(T2 - 2.5 * np.sin(2 * ang)).max() < t2_tol
+    np.testing.assert_allclose(d["Sxy"][0], 1.0, atol=sxy_tol)
+    np.testing.assert_allclose(d["T_prime"][0], 1.0, atol=1e-3)
+    np.testing.assert_allclose(d["u_t_mean"][0], 0.5, atol=0.015)  # rigid rotation at k/2
+
+
+@pytest.mark.slow
+def test_rigid_like_membrane_32x16(tmp_path):
+    d, ang, T1, T2 = rigid_like([32, 16], path=tmp_path / "r.h5")
+    assert np.abs(T1).max() < 0.08 and np.abs(T2 - 2.5 * np.sin(2 * ang)).max() < 0.16
+    np.testing.assert_allclose(d["Sxy"][0], 1.0, atol=0.008)
+
+
+def stresslet_at(grid, t_end=0.3, G=0.05):
+    m = make_model(**{"capsule.grid": grid, "membrane.G": G, "time.dt": 0.5 * stepper.explicit_dt_limit(*grid, G),
+                      "time.t_end": t_end, "output.every": 10000, "output.stresslet": True})
+    s = simulation.Simulation(m)
+    r = s.run()
+    return r.final, s
+
+
+def test_stresslet_formulas_agree_and_converge_together():
+    """Sigma from the load (A) and as the area integral of T (B): |A - B|/|B| shrinks at about second
+    order, and both converge (G = 0.05, kt = 0.3)."""
+    res = [stresslet_at(g)[0] for g in ([8, 4], [16, 8], [24, 12])]
+    ab = np.array([r["stresslet_AB"][0] for r in res])
+    order = stepper.observed_order(ab, [1 / 8, 1 / 16, 1 / 24])
+    assert np.all(order > 1.5), (ab, order)
+    sxy = [r["Sxy"][0] for r in res]
+    assert abs(sxy[2] - sxy[1]) < 0.6 * abs(sxy[1] - sxy[0]), sxy
+    for r in res:
+        assert r["stresslet_asym"][0] < 1e-3  # symmetric to discretisation error (the load's torque)
+
+
+def test_tension_integral_equals_nodal_virial():
+    """For the energy scheme int T dS over its triangles equals -sum_i F_i x_i exactly."""
+    d, s = stresslet_at([8, 4], t_end=0.1)
+    ps = next(a for a in s.analyses if a.name == "stresslet")
+    x = s.state.x.numpy()
+    s.velocity(s.state.x, s.t, s.u)
+    _, SB = ps.tensors(s, x)
+    F = s.velocity.buf["F"].numpy()
+    virial = -np.einsum("ni,nj->ij", F, x)
+    np.testing.assert_allclose(SB[0], virial, atol=1e-12 * np.abs(virial).max())
+
+
+def test_plain_scene_runs_no_analysis():
+    m = make_model(**{"capsule.grid": [8, 4]})
+    s = simulation.Simulation(m)
+    assert s.analyses == []
+    m2 = make_model(**{"capsule.grid": [8, 4], "output.stresslet": True, "output.fields": True})
+    s2 = simulation.Simulation(m2)
+    assert [a.name for a in s2.analyses] == ["fields", "stresslet"]
+    assert s.velocity.pass_names == s2.velocity.pass_names  # the time step is the same
+
+
+def test_marker_period_of_a_rigid_rotation():
+    t = np.linspace(0, 10, 201)
+    phases = np.linspace(0, 2 * np.pi, 16, endpoint=False)
+    angles = np.angle(np.exp(1j * (-0.5 * t[:, None] + phases[None, :])))
+    np.testing.assert_allclose(analysis.marker_period(t, angles), 1.0, rtol=1e-10)

@@ -1,0 +1,324 @@
+"""Frame analyses a scene can ask for (seed §4.4-§4.7): membrane fields, particle stress, tank-treading.
+
+Each analysis is built only when the scene's [output] section asks for it (`analyses_for(scene)`),
+computes at frames only, and returns scalars for /diagnostics and arrays for /frames.
+
+Membrane fields (output.fields): per node the tension tensor T of the scheme that moves the capsule:
+the seed's central differences (eqs. 2.5-2.10) for forces = "seed"; for the energy scheme the
+constant-strain tensions (2.10) of the triangles its energy is summed over, averaged (by area) over
+the triangles around the node. (Central differences applied to the energy scheme's nodes measure a
+different strain: at G = 0.002 they put the isotropic tension 1.2 low on the trace, while the
+triangles' own tensions, which balance the load, match the rigid limit.) Principal tensions T_max >= T_min
+and the direction of T_max, principal stretches, reduced thickness h'/h = 1/(l1 l2), areal stretch
+l1 l2; along the trace of the capsule in its mid-plane z = z_c (Fig. 9, 16), as functions of the
+meridional angle of the trace point about the trace centroid: the tangential velocity u_t, h'/h,
+T1 = t.T.t (along the trace) and T2 = e_z.T.e_z (normal to the xy-plane).
+
+Particle stress (output.stresslet), eq. (2.15) at lambda = 1: Sigma = int Delta f x dS, computed two
+ways: (A) from the load as the single layer sees it (energy scheme: the first moments of the
+edge-midpoint Stokeslet strengths, exact for the linear density; seed scheme: sum_e S_e <Delta f>_e x_e),
+(B) as the area integral of the tension tensor, int T dS: the divergence theorem for the tangential
+tensor T on a closed surface gives int (div_s T)_i x_j dS = -int T_ij dS, so with Delta f = -div_s T,
+Sigma_ij = int T_ij dS (symmetric). B is the sum over the energy's triangles of S_t T_t (energy
+scheme; it equals the nodal virial -sum F_i x_i exactly), or sum_i A_i T_i (seed scheme). Reported:
+the trace-free symmetric part of A, reduced by the rigid-sphere value Sigma^S_xy = (10/3) pi mu a^3 k
+(k = 1), N1 = Sigma_xx - Sigma_yy, N2 = Sigma_yy - Sigma_zz (same reduction), the asymmetry of A,
+|A - B| / |B|, and the intrinsic viscosity [mu] = (5/2) Sigma_xy / Sigma^S_xy (mu_eff = mu (1 + [mu] phi)).
+
+Tank-treading (output.tank_treading): the nodes of the ring nearest the mid-plane are material
+markers; their angles about the trace centroid go to /frames/marker_angle, and the reduced period
+T' = k T / (4 pi) with T = oint dl / u_t (the time for a material point to go round the steady trace,
+seed §4.5) and the mean tangential speed go to /diagnostics. A rigid sphere gives T' = 1.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import warp as wp
+
+from . import diagnostics as dg
+from .kernels import membrane
+
+SIGMA_S = 10.0 / 3.0 * math.pi  # rigid-sphere stresslet Sigma^S_xy / (mu a^3 k)
+
+
+def trace_interpolation(x: np.ndarray, meridians: np.ndarray, z0: float):
+    """Per meridian, the cubic (4-node) interpolation weights of the crossing of z = z0.
+
+    Returns (nodes (N, 4), weights (N, 4), points (N, 3)): a nodal field f is f[nodes] @ weights."""
+    N, Mp1 = meridians.shape
+    s = np.arange(Mp1, dtype=np.float64)
+    nodes = np.zeros((N, 4), np.int64)
+    w = np.zeros((N, 4))
+    for j in range(N):
+        p = x[meridians[j]]
+        z = p[:, 2] - z0
+        sg = np.sign(z)
+        idx = np.nonzero(sg[:-1] * sg[1:] <= 0)[0]
+        k = int(idx[len(idx) // 2]) if idx.size else int(np.argmin(np.abs(z)))
+        lo = min(max(k - 1, 0), Mp1 - 4)
+        sl = s[lo:lo + 4]
+        r = dg._cubic_root(sl, p[lo:lo + 4, 2], z0)
+        # Lagrange weights at r
+        for a in range(4):
+            others = [sl[b] for b in range(4) if b != a]
+            w[j, a] = np.prod([(r - o) / (sl[a] - o) for o in others])
+        nodes[j] = meridians[j][lo:lo + 4]
+    pts = np.einsum("na,nad->nd", w, x[nodes])
+    return nodes, w, pts
+
+
+def trace_geometry(pts: np.ndarray):
+    """Meridional angle of each trace point about the trace centroid, unit tangents (counterclockwise
+    in the xy-plane) and the arc-length weights of the closed trace."""
+    spl, N = dg.trace_spline(pts)
+    _, _, _, _, cen = dg.deformation(pts)
+    ang = np.arctan2(pts[:, 1] - cen[1], pts[:, 0] - cen[0])
+    d = spl(np.arange(N, dtype=float), 1)
+    rel = pts[:, :2] - cen
+    sgn = np.sign(np.mean(rel[:, 0] * d[:, 1] - rel[:, 1] * d[:, 0]))  # make tangents counterclockwise
+    tang = np.zeros((N, 3))
+    tang[:, :2] = sgn * d / np.linalg.norm(d, axis=1)[:, None]
+    ss = np.linspace(0, N, 8 * N + 1)
+    seg = np.linalg.norm(np.diff(spl(ss), axis=0), axis=1)
+    dl = np.add.reduceat(seg, np.arange(0, 8 * N, 8))  # arc length from point j to j + 1
+    return ang, tang, dl, cen
+
+
+class TriangleTensions:
+    """Cauchy tensions (2.10), normals and principal stretches of the triangles of the energy scheme
+    (the refined grid's if numerics.membrane_refine), on the device; nodal area averages on the host."""
+
+    def __init__(self, sim):
+        m = sim.model
+        self.model, self.vel = m, sim.velocity
+        A = m.arrays
+        self.fine = "fine_tris" in A
+        self.tris = A["fine_tris"] if self.fine else A["tris"]
+        self.tri_ref = A["fine_tri_ref"] if self.fine else A["tri_ref"]
+        self.tri_capsule = A["fine_tri_capsule"] if self.fine else A["tri_capsule"]
+        h = m.host["fine"] if self.fine else None
+        self.weight = h["tri_weight"] if self.fine else m.mesh.tri_weight
+        self.cap = h["tri_capsule"] if self.fine else m.host["tri_capsule"]
+        self.tris_host = self.tris.numpy()
+        n_nodes = h["X"].shape[0] if self.fine else m.n_nodes
+        self.node_of = h["coarse_to_fine"] if self.fine else np.arange(m.n_nodes)
+        self.n_nodes = n_nodes
+        nt = self.tris.shape[0]
+        T = m.types
+        self.k = membrane.build(m.scalar)
+        self.T = wp.zeros(nt, dtype=T.mat33, device=m.device)
+        self.n = wp.zeros(nt, dtype=T.vec3, device=m.device)
+        self.st = wp.zeros(nt, dtype=T.vec2, device=m.device)
+
+    def positions(self, sim):
+        b = self.vel.buf
+        return b["x_fine"] if self.fine else sim.state.x
+
+    def triangles(self, sim):
+        """(T (nt,3,3), stretches (nt,2), weighted current areas (nt,), positions) at the last evaluation."""
+        xw = self.positions(sim)
+        A = self.model.arrays
+        membrane.launch_triangle_tensions(self.k, xw, self.tris, self.tri_ref, self.tri_capsule, A["cap_law"],
+                                          A["cap_p"], self.T, self.n, self.st)
+        xf = xw.numpy().astype(np.float64)
+        tr = self.tris_host
+        S = self.weight * 0.5 * np.linalg.norm(np.cross(xf[tr[:, 1]] - xf[tr[:, 0]], xf[tr[:, 2]] - xf[tr[:, 0]]), axis=1)
+        return self.T.numpy().astype(np.float64), self.st.numpy().astype(np.float64), S, xf
+
+    def nodal(self, sim):
+        """Area-averaged T, normal and stretches at the (coarse) nodes."""
+        Tt, st, S, xf = self.triangles(sim)
+        n_acc = np.zeros((self.n_nodes, 3, 3))
+        s_acc = np.zeros((self.n_nodes, 2))
+        a_acc = np.zeros(self.n_nodes)
+        for k in range(3):
+            np.add.at(n_acc, self.tris_host[:, k], S[:, None, None] * Tt)
+            np.add.at(s_acc, self.tris_host[:, k], S[:, None] * st)
+            np.add.at(a_acc, self.tris_host[:, k], S)
+        sel = self.node_of
+        Tn = n_acc[sel] / a_acc[sel, None, None]
+        stn = s_acc[sel] / a_acc[sel, None]
+        x = sim.state.x.numpy().astype(np.float64)
+        return Tn, stn
+
+
+class MembraneFields:
+    name = "fields"
+
+    def __init__(self, sim):
+        m = sim.model
+        T = m.types
+        n = m.n_nodes
+        d = m.device
+        self.k = membrane.build(m.scalar)
+        self.T = wp.zeros(n, dtype=T.mat33, device=d)
+        self.n = wp.zeros(n, dtype=T.vec3, device=d)
+        self.st = wp.zeros(n, dtype=T.vec2, device=d)
+        self.model = m
+        self.tri = TriangleTensions(sim) if sim.velocity.forces == "energy" else None
+
+    def node_tensions(self, x_wp):
+        """The seed's central-difference nodal tensions, normals and stretches."""
+        A = self.model.arrays
+        membrane.launch_node_tensions_seed(self.k, x_wp, A["minv"], A["xi_p"], A["xi_m"], A["eta_p"], A["eta_m"],
+                                           A["node_capsule"], A["cap_law"], A["cap_p"], self.T, self.n, self.st)
+        membrane.launch_pole_tensions_seed(self.k, x_wp, A["pole"], A["ring1"], A["ring2"], A["ring_n"],
+                                           A["pole_sign"], self.T, self.n, self.st)
+        return (self.T.numpy().astype(np.float64), self.n.numpy().astype(np.float64),
+                self.st.numpy().astype(np.float64))
+
+    def scheme_tensions(self, sim):
+        """Nodal tensions, normals and stretches of the scheme that moves the capsule."""
+        Tc, nn, st = self.node_tensions(sim.state.x)
+        if self.tri is None:
+            return Tc, nn, st
+        Tn, stn = self.tri.nodal(sim)
+        return Tn, nn, stn
+
+    def __call__(self, sim, x, u, diag):
+        Tn, nn, st = self.scheme_tensions(sim)
+        w, v = np.linalg.eigh(Tn)  # ascending; the normal direction carries the zero eigenvalue
+        # the two tangential eigenpairs: drop the one whose vector is closest to the normal
+        normalness = np.abs(np.einsum("nij,ni->nj", v, nn))
+        keep = np.argsort(normalness, axis=1)[:, :2]
+        wt = np.take_along_axis(w, keep, axis=1)
+        order = np.argsort(-wt, axis=1)
+        wt = np.take_along_axis(wt, order, axis=1)
+        vmax = v[np.arange(len(v)), :, np.take_along_axis(keep, order, axis=1)[:, 0]]
+        J = st[:, 0] * st[:, 1]
+        arrays = {"T_max": wt[:, 0], "T_min": wt[:, 1], "T_max_dir": vmax, "stretch": st, "thickness": 1.0 / J}
+        mesh = sim.model.mesh
+        scal = {"T_max": np.zeros(mesh.n_capsules), "thickness_min": np.zeros(mesh.n_capsules)}
+        for c in range(mesh.n_capsules):
+            nodes, wts, pts = trace_interpolation(x, mesh.meridians[c], diag["centroid"][c, 2])
+            ang, tang, dl, _ = trace_geometry(pts)
+            interp = lambda f: np.einsum("na,na...->n...", wts, f[nodes])  # noqa: E731
+            Tt = interp(Tn)
+            ut = np.einsum("nd,nd->n", interp(u), tang)
+            sfx = "" if mesh.n_capsules == 1 else f"_{c}"
+            arrays.update({
+                f"trace_xy{sfx}": pts[:, :2], f"trace_angle{sfx}": ang, f"trace_ut{sfx}": ut,
+                f"trace_T1{sfx}": np.einsum("nd,nde,ne->n", tang, Tt, tang), f"trace_T2{sfx}": Tt[:, 2, 2],
+                f"trace_thickness{sfx}": 1.0 / interp(J),
+            })
+            n0, n1 = mesh.capsule_node_start[c], mesh.capsule_node_start[c + 1]
+            scal["T_max"][c] = wt[n0:n1, 0].max()
+            scal["thickness_min"][c] = (1.0 / J[n0:n1]).min()
+        return scal, arrays
+
+
+class ParticleStress:
+    name = "stresslet"
+
+    def __init__(self, sim):
+        self.model = sim.model
+        m = sim.model
+        self.k = membrane.build(m.scalar)
+        vel = sim.velocity
+        self.vel = vel
+        T = m.types
+        d = m.device
+        if vel.forces == "energy":
+            self.tri = TriangleTensions(sim)
+            # the sources' capsule: that of the edge's first node
+            self.src_capsule = m.mesh.node_capsule[m.mesh.edges[:, 0]]
+        else:
+            self.fields = MembraneFields(sim)
+
+    def tensors(self, sim, x):
+        """(Sigma_A, Sigma_B) per capsule, (n_caps, 3, 3), from the last velocity evaluation at x."""
+        m = self.model
+        nc = m.mesh.n_capsules
+        SA = np.zeros((nc, 3, 3))
+        SB = np.zeros((nc, 3, 3))
+        b = self.vel.buf
+        if self.vel.forces == "energy":
+            q = b["src_q"].numpy().astype(np.float64)
+            xs = b["src_x"].numpy().astype(np.float64)
+            np.add.at(SA, self.src_capsule, np.einsum("si,sj->sij", q, xs))
+            Tt, _, S, _ = self.tri.triangles(sim)
+            np.add.at(SB, self.tri.cap, S[:, None, None] * Tt)
+        else:
+            ef = b["elem_f"].numpy().astype(np.float64)
+            ea = b["elem_area"].numpy().astype(np.float64)
+            el = m.mesh.elements
+            cen = np.array([x[[v for v in e if v >= 0]].mean(axis=0) for e in el])
+            ecap = m.mesh.node_capsule[el[:, 0]]
+            np.add.at(SA, ecap, (ea[:, None, None]) * np.einsum("ei,ej->eij", ef, cen))
+            Tn, _, _ = self.fields.node_tensions(sim.state.x)
+            tris = m.mesh.triangles
+            St = m.mesh.tri_weight * 0.5 * np.linalg.norm(np.cross(x[tris[:, 1]] - x[tris[:, 0]], x[tris[:, 2]] - x[tris[:, 0]]), axis=1)
+            An = np.zeros(m.n_nodes)
+            for k in range(3):
+                np.add.at(An, tris[:, k], St / 3.0)
+            np.add.at(SB, m.mesh.node_capsule, An[:, None, None] * Tn)
+        return SA, SB
+
+    def __call__(self, sim, x, u, diag):
+        SA, SB = self.tensors(sim, x)
+        nc = SA.shape[0]
+        out = {k: np.zeros(nc) for k in ("Sxy", "N1", "N2", "stresslet_asym", "stresslet_AB", "intrinsic_viscosity")}
+        for c in range(nc):
+            S = 0.5 * (SA[c] + SA[c].T)
+            S = S - np.trace(S) / 3.0 * np.eye(3)
+            nrm = max(np.linalg.norm(SB[c]), 1e-300)
+            out["Sxy"][c] = S[0, 1] / SIGMA_S
+            out["N1"][c] = (S[0, 0] - S[1, 1]) / SIGMA_S
+            out["N2"][c] = (S[1, 1] - S[2, 2]) / SIGMA_S
+            out["stresslet_asym"][c] = np.linalg.norm(SA[c] - SA[c].T) / max(np.linalg.norm(SA[c]), 1e-300)
+            out["stresslet_AB"][c] = np.linalg.norm(SA[c] - SB[c]) / nrm
+            out["intrinsic_viscosity"][c] = 2.5 * out["Sxy"][c]
+        return out, {"stresslet": SA, "stresslet_tension": SB}
+
+
+class TankTreading:
+    name = "tank_treading"
+
+    def __init__(self, sim):
+        mesh = sim.model.mesh
+        self.rings = []
+        for c, g in enumerate(mesh.grids):
+            self.rings.append(mesh.rings[c][(g.M // 2) - 1])  # the ring nearest the mid-plane
+
+    def __call__(self, sim, x, u, diag):
+        mesh = sim.model.mesh
+        nc = mesh.n_capsules
+        out = {"T_prime": np.zeros(nc), "u_t_mean": np.zeros(nc)}
+        arrays = {}
+        for c in range(nc):
+            nodes, wts, pts = trace_interpolation(x, mesh.meridians[c], diag["centroid"][c, 2])
+            ang, tang, dl, cen = trace_geometry(pts)
+            ut = np.einsum("nd,nd->n", np.einsum("na,na...->n...", wts, u[nodes]), tang)
+            # clockwise tank-treading in simple shear: u_t < 0 around the counterclockwise trace
+            speed = -0.5 * (ut + np.roll(ut, -1))
+            period = np.sum(dl / speed) if np.all(speed > 0) else np.nan
+            out["T_prime"][c] = period / (4.0 * np.pi)
+            out["u_t_mean"][c] = np.sum(dl * speed) / np.sum(dl)
+            r = self.rings[c]
+            sfx = "" if nc == 1 else f"_{c}"
+            arrays[f"marker_angle{sfx}"] = np.arctan2(x[r, 1] - cen[1], x[r, 0] - cen[0])
+        return out, arrays
+
+
+ANALYSES = {"fields": MembraneFields, "stresslet": ParticleStress, "tank_treading": TankTreading}
+
+
+def analyses_for(sim):
+    """The analyses the scene's [output] section asks for, built once."""
+    out = sim.scene.output
+    return [cls(sim) for key, cls in ANALYSES.items() if getattr(out, key)]
+
+
+def marker_period(t: np.ndarray, angles: np.ndarray, window: float | None = None) -> float:
+    """Reduced period T' = k T / (4 pi) from the unwrapped marker angles (frames x markers): the mean
+    angular speed over the last `window` of time (default: the last half)."""
+    t = np.asarray(t)
+    a = np.unwrap(np.asarray(angles), axis=0)
+    window = 0.5 * (t[-1] - t[0]) if window is None else window
+    sel = t >= t[-1] - window
+    rate = np.array([np.polyfit(t[sel], a[sel, j], 1)[0] for j in range(a.shape[1])])
+    omega = np.abs(rate).mean()
+    return float(2.0 * np.pi / omega / (4.0 * np.pi))

@@ -1,0 +1,137 @@
+"""`warpcapsule report OUT.h5`: PNG figures and a markdown summary of a run.
+
+Figures (each only when the run wrote what it needs):
+  deformation.png   D_xy and theta against kt (seed Fig. 4, 8), with the linear theory for a sphere
+  trace.png         along the xy-trace at the last frame with fields: u_t, h'/h, T1, T2 against the
+                    meridional angle (Fig. 9, 16), with the rigid-sphere T2 = 2.5 sin 2 theta and the
+                    linear theory's thickness
+  rheology.png      Sigma_xy / Sigma^S, N1 / Sigma^S, N2 / Sigma^S against kt (Fig. 11), with the
+                    first-order theory for Sigma_xy
+  summary.md        the scene, status, final and late-time values
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from . import theory
+from .analysis import marker_period
+from .output import read_run
+
+
+def late(t, y, window=1.0):
+    sel = t >= t[-1] - window
+    return float(np.mean(y[sel])), float(np.max(y[sel]) - np.min(y[sel]))
+
+
+def write_report(path, out=None) -> list:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    out = Path(out) if out else path.with_name(path.stem + "_report")
+    out.mkdir(parents=True, exist_ok=True)
+    run = read_run(path)
+    scene = run.scene
+    t = run.t
+    written = []
+    sphere = all(c.shape == "sphere" for c in scene.capsules)
+    G = scene.membrane.G
+    law = scene.membrane.law
+    one = np.ndim(run.D_xy) == 1
+
+    def col(a):
+        return a if one else a[:, 0]
+
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    ax[0].plot(t, col(run.D_xy), label=f"G = {G:g}")
+    ax[1].plot(t, col(run.theta) / np.pi)
+    if sphere and len(t) > 1:
+        tt = np.linspace(0, t[-1], 200)
+        ax[0].plot(tt, theory.D_theory(tt, G, law=law, C=scene.membrane.C), "k:", label="linear theory")
+        ax[1].axhline(0.25, color="k", ls=":", lw=0.8)
+    ax[0].set_xlabel("kt")
+    ax[0].set_ylabel("D_xy")
+    ax[0].legend()
+    ax[1].set_xlabel("kt")
+    ax[1].set_ylabel("theta / pi")
+    fig.tight_layout()
+    p = out / "deformation.png"
+    fig.savefig(p, dpi=130)
+    plt.close(fig)
+    written.append(p)
+
+    lines = [f"# Run report: {path.name}", "", f"status: **{run.status}** {run.attrs.get('reason', '')}",
+             f"device {run.attrs.get('device')}, {run.attrs.get('precision')}, wall time "
+             f"{float(run.attrs.get('wall_time', np.nan)):.1f} s, {int(run.attrs.get('steps', 0))} steps",
+             "", "| quantity | final | mean over the last kt | spread over the last kt |", "| --- | --- | --- | --- |"]
+    for k in ("D_xy", "theta", "volume", "area", "Sxy", "N1", "N2", "intrinsic_viscosity", "T_prime", "u_t_mean",
+              "T_max", "thickness_min", "stresslet_AB", "sawtooth"):
+        if k in run.diagnostics and len(t):
+            y = col(run.diagnostics[k]) / (np.pi if k == "theta" else 1.0)
+            m, s = late(t, y)
+            name = "theta / pi" if k == "theta" else k
+            lines.append(f"| {name} | {y[-1]:.5g} | {m:.5g} | {s:.2g} |")
+
+    with h5py.File(path, "r") as f:
+        frames = f["frames"]
+        if "trace_angle" in frames:
+            ang = frames["trace_angle"][-1]
+            o = np.argsort(ang)
+            fig, ax = plt.subplots(2, 2, figsize=(10, 7))
+            for a, key, lab in ((ax[0, 0], "trace_ut", "u_t / (k a)"), (ax[0, 1], "trace_thickness", "h'/h"),
+                                (ax[1, 0], "trace_T1", "T1 / (mu k a)"), (ax[1, 1], "trace_T2", "T2 / (mu k a)")):
+                a.plot(ang[o] / np.pi, frames[key][-1][o], "o-", ms=3)
+                a.set_xlabel("meridional angle / pi")
+                a.set_ylabel(lab)
+            th = np.linspace(-1, 1, 200) * np.pi
+            ax[1, 1].plot(th / np.pi, 2.5 * np.sin(2 * th), "k:", label="rigid sphere 2.5 sin 2theta")
+            ax[1, 1].legend(fontsize=7)
+            if sphere:
+                ax[0, 1].plot(th / np.pi, theory.thickness_theory(th, float(frames["t"][-1]), G), "k:",
+                              label="linear theory")
+                ax[0, 1].legend(fontsize=7)
+            fig.suptitle(f"along the xy-trace at kt = {float(frames['t'][-1]):.3g}")
+            fig.tight_layout()
+            p = out / "trace.png"
+            fig.savefig(p, dpi=130)
+            plt.close(fig)
+            written.append(p)
+            T1 = frames["trace_T1"][-1]
+            T2 = frames["trace_T2"][-1]
+            h = frames["trace_thickness"][-1]
+            k1, k2, kh = np.argmax(T1), np.argmax(T2), np.argmin(h)
+            lines += ["", "Along the xy-trace at the last frame (angle from the x axis, counterclockwise):",
+                      f"max T1 = {T1[k1]:.4g} at {ang[k1] / np.pi:.3f} pi; max T2 = {T2[k2]:.4g} at {ang[k2] / np.pi:.3f} pi; "
+                      f"min h'/h = {h[kh]:.4g} at {ang[kh] / np.pi:.3f} pi"]
+        if "marker_angle" in frames and frames["marker_angle"].shape[0] > 3:
+            ft = frames["t"][...]
+            lines.append(f"T' from the markers' mean angular speed over the second half: "
+                         f"{marker_period(ft, frames['marker_angle'][...]):.4f}")
+    if "Sxy" in run.diagnostics:
+        fig, ax = plt.subplots(1, 3, figsize=(13, 4))
+        for a, k in zip(ax, ("Sxy", "N1", "N2")):
+            a.plot(t, col(run.diagnostics[k]))
+            a.set_xlabel("kt")
+            a.set_ylabel(f"{k} / Sigma^S_xy")
+        if sphere:
+            tt = np.linspace(0, t[-1], 200)
+            ax[0].plot(tt, theory.stresslet_theory(tt, G, law=law, C=scene.membrane.C), "k:", label="first-order theory")
+            ax[0].legend(fontsize=7)
+            ax[1].axhline(14.86 * G, color="k", ls=":", lw=0.8, label="14.86 G (second order)")
+            ax[1].legend(fontsize=7)
+        fig.tight_layout()
+        p = out / "rheology.png"
+        fig.savefig(p, dpi=130)
+        plt.close(fig)
+        written.append(p)
+    lines += ["", "## Scene", "", "```toml", scene.to_toml().strip(), "```", ""]
+    p = out / "summary.md"
+    p.write_text("\n".join(lines) + "\n")
+    written.append(p)
+    return written
