@@ -81,7 +81,7 @@ def test_energy_scheme_single_layer_matches_numpy_twin(device, precision):
         o = [k for k in range(3) if k != p]
         cf[t, p] = 0.75 * dens[m.mesh.triangles[t, p]] + 0.125 * dens[m.mesh.triangles[t, o]].sum(axis=0)
     r = ref.single_layer(x, m.mesh.triangles, m.mesh.tri_weight, cf, m.host["near_start"], m.host["near"],
-                         n_polar=6, near_levels=2)
+                         n_polar=m.scene.numerics.polar_points, near_levels=m.scene.numerics.near_levels)
     tol = 1e-12 if precision == "fp64" else 2e-5
     np.testing.assert_allclose(u, r, atol=tol * np.abs(r).max())
 
