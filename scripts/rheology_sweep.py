@@ -61,11 +61,17 @@ def run(G, grid, t_end, out: Path, device):
         thick = fr["thickness"][-1]
         mt = fr["t"][...]
         ma = fr["marker_angle"][...]
+        tr_ang = fr["trace_angle"][-1]
+        tr_T2 = fr["trace_T2"][-1]
+        tr_T1 = fr["trace_T1"][-1]
+        tr_h = fr["trace_thickness"][-1]
     w = t >= t[-1] - 1.0
     col = lambda k: d[k][:, 0] if d[k].ndim == 2 else d[k]  # noqa: E731
     theta = float(col("theta")[-1])
     cen = d["centroid"][-1, 0] if d["centroid"].ndim == 3 else d["centroid"][-1]
     kT, kh = int(np.argmax(Tmax)), int(np.argmin(thick))
+    rel = lambda a: float(((a - theta + np.pi) % (2 * np.pi) - np.pi) / np.pi)  # noqa: E731  from the major axis
+    k2, k1, kth = int(np.argmax(tr_T2)), int(np.argmax(tr_T1)), int(np.argmin(tr_h))
     res = dict(G=G, grid=grid, dt=dt, status=r.status, wall=r.wall_time, t=t,
                D=float(col("D_xy")[w].mean()), theta=theta / np.pi,
                Sxy=float(col("Sxy")[w].mean()), N1=float(col("N1")[w].mean()), N2=float(col("N2")[w].mean()),
@@ -73,7 +79,9 @@ def run(G, grid, t_end, out: Path, device):
                Tp=float(col("T_prime")[w].mean()), Tp_markers=analysis.marker_period(mt, ma),
                ut=float(col("u_t_mean")[w].mean()),
                Tmax=float(Tmax[kT]), Tmax_at=where(x, kT, theta, cen), hmin=float(thick[kh]),
-               hmin_at=where(x, kh, theta, cen), series={k: col(k) for k in ("Sxy", "N1", "N2")})
+               hmin_at=where(x, kh, theta, cen), series={k: col(k) for k in ("Sxy", "N1", "N2")},
+               trT2=float(tr_T2[k2]), trT2_at=rel(tr_ang[k2]), trT1=float(tr_T1[k1]), trT1_at=rel(tr_ang[k1]),
+               trh=float(tr_h[kth]), trh_at=rel(tr_ang[kth]))
     return res
 
 
@@ -101,18 +109,21 @@ def main(argv=None):
               f"({r['wall']:.0f} s)", flush=True)
     rows = ["| G | D_xy | theta/pi | Sigma_xy/Sigma^S | [mu] | N1/Sigma^S | 14.86 G | N2/Sigma^S | T' (velocity) | "
             "T' (markers) | mean u_t | max tension (az/pi from major axis, elevation deg) | min h'/h (az/pi, elev) | "
-            "|A-B|/|B| |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+            "trace: max T1 (az/pi) | trace: max T2 (az/pi) | trace: min h'/h (az/pi) | |A-B|/|B| |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     csv = ["G,D,theta_over_pi,Sxy,intrinsic_viscosity,N1,N1_second_order,N2,T_prime,T_prime_markers,u_t,T_max,"
-           "T_max_az,T_max_el,h_min,h_min_az,h_min_el,stresslet_AB,grid,dt"]
+           "T_max_az,T_max_el,h_min,h_min_az,h_min_el,trace_T1_max,trace_T1_az,trace_T2_max,trace_T2_az,trace_h_min,"
+           "trace_h_az,stresslet_AB,grid,dt"]
     for r in res:
         rows.append(f"| {r['G']:g} | {r['D']:.4f} | {r['theta']:.4f} | {r['Sxy']:.4f} | {2.5 * r['Sxy']:.3f} | "
                     f"{r['N1']:.4f} | {14.86 * r['G']:.4f} | {r['N2']:.4f} | {r['Tp']:.3f} | {r['Tp_markers']:.3f} | "
                     f"{r['ut']:.3f} | {r['Tmax']:.3f} ({r['Tmax_at'][0]:+.2f}, {r['Tmax_at'][1]:+.0f}) | "
-                    f"{r['hmin']:.4f} ({r['hmin_at'][0]:+.2f}, {r['hmin_at'][1]:+.0f}) | {r['AB']:.1e} |")
+                    f"{r['hmin']:.4f} ({r['hmin_at'][0]:+.2f}, {r['hmin_at'][1]:+.0f}) | {r['trT1']:.3f} ({r['trT1_at']:+.2f}) | "
+                    f"{r['trT2']:.3f} ({r['trT2_at']:+.2f}) | {r['trh']:.4f} ({r['trh_at']:+.2f}) | {r['AB']:.1e} |")
         csv.append(",".join(str(v) for v in (r["G"], r["D"], r["theta"], r["Sxy"], 2.5 * r["Sxy"], r["N1"], 14.86 * r["G"],
                                               r["N2"], r["Tp"], r["Tp_markers"], r["ut"], r["Tmax"], *r["Tmax_at"],
-                                              r["hmin"], *r["hmin_at"], r["AB"], f"{grid[0]}x{grid[1]}", r["dt"])))
+                                              r["hmin"], *r["hmin_at"], r["trT1"], r["trT1_at"], r["trT2"], r["trT2_at"],
+                                              r["trh"], r["trh_at"], r["AB"], f"{grid[0]}x{grid[1]}", r["dt"])))
     head = (f"spheres, seed law, energy forces, grid {grid[0]}x{grid[1]}, RK2, dt = min(0.01, half the explicit "
             f"limit), late-time means over the last kt of kt = {t_end:g}")
     (out / "rheology.md").write_text(head + "\n\n" + "\n".join(rows) + "\n")

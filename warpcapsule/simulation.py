@@ -128,11 +128,34 @@ class Simulation:
         return d
 
     # -- loop ------------------------------------------------------------------------------
+    def _segments(self, t_end: float):
+        """Time segments between the flow schedule's breakpoints: a step never straddles one."""
+        cuts = [b for b in self.model.breakpoints() if 0.0 < b < t_end]
+        edges = [0.0] + cuts + [t_end]
+        return list(zip(edges[:-1], edges[1:]))
+
+    def _advance(self, h: float):
+        sc = self.scene
+        self.stepper.step(self.velocity, self.state.x, self.t, h, self.x_new)
+        self.state.x, self.x_new = self.x_new, self.state.x
+        self.velocity.after_step(self.state.x)
+        if sc.numerics.smoothing:
+            advect.launch_smooth_rings(self.k_adv, self.state.x, self.model.arrays["xi_p"],
+                                       self.model.arrays["xi_m"], self.x_new)
+            self.state.x, self.x_new = self.x_new, self.state.x
+
     def run(self, t_end: float | None = None) -> RunResult:
+        """Fixed steps of time.dt; the last step of each segment of the flow schedule is shortened to
+        land on the breakpoint (so a stop of the shear is exact)."""
         sc = self.scene
         t_end = sc.time.t_end if t_end is None else t_end
         dt = float(sc.time.dt)
-        n_steps = int(round(t_end / dt))
+        segments = self._segments(t_end)
+        plan = []
+        for a, b in segments:
+            n = max(1, int(np.ceil((b - a) / dt - 1e-9)))
+            plan.append((a, b, n))
+        n_steps = sum(n for _, _, n in plan)
         every = sc.output.every
         if self.path is not None:
             self.writer = H5Writer(self.path, self.model, self.meta)
@@ -146,26 +169,22 @@ class Simulation:
         final = {}
         try:
             final = self._frame()
-            while self.step_count < n_steps:
-                self.stepper.step(self.velocity, self.state.x, self.t, dt, self.x_new)
-                self.state.x, self.x_new = self.x_new, self.state.x
-                self.velocity.after_step(self.state.x)
-                if sc.numerics.smoothing:
-                    advect.launch_smooth_rings(self.k_adv, self.state.x, self.model.arrays["xi_p"],
-                                               self.model.arrays["xi_m"], self.x_new)
-                    self.state.x, self.x_new = self.x_new, self.state.x
-                self.step_count += 1
-                self.t = self.step_count * dt
-                if self.checks:
-                    xh = self.state.x.numpy()
-                    for chk in self.checks:
-                        chk(self, xh)
-                if self.step_count % every == 0 or self.step_count == n_steps:
-                    final = self._frame()
-                if bar is not None:
-                    bar.update(1)
-                    if self.step_count % max(1, every) == 0:
-                        bar.set_postfix(D_xy=f"{final['D_xy'][0]:.4f}", t=f"{self.t:.3f}")
+            for a, b, n in plan:
+                for k in range(n):
+                    t_next = b if k == n - 1 else a + (k + 1) * dt
+                    self._advance(t_next - self.t)
+                    self.step_count += 1
+                    self.t = t_next
+                    if self.checks:
+                        xh = self.state.x.numpy()
+                        for chk in self.checks:
+                            chk(self, xh)
+                    if self.step_count % every == 0 or self.step_count == n_steps:
+                        final = self._frame()
+                    if bar is not None:
+                        bar.update(1)
+                        if self.step_count % max(1, every) == 0:
+                            bar.set_postfix(D_xy=f"{final['D_xy'][0]:.4f}", t=f"{self.t:.3f}")
         except StopRun as e:
             status = "stopped"
             reason = f"{e.reason} at step {self.step_count}, t = {self.t:.6g}"

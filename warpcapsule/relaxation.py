@@ -1,0 +1,54 @@
+"""Relaxation after the flow stops (seed §4.8, §5): the relaxation time from D_xy(t).
+
+With the shear stopped at t_stop, a deformed capsule relaxes to its unstressed shape and
+D_xy - D_xy^0 decays as a sum of exponentials; late in the decay the slowest one dominates and
+ln(D_xy - D_xy^0) is a straight line against the dimensionless time t E h / (mu a) = (kt - kt_stop) / G.
+`fit_relaxation` fits that line over a window and returns tau = -1 / slope (units mu a / (E h)), the
+window, and the rms residual of the fit in ln(D - D^0). The theory's two times for a sphere are
+12.08 and 1.358 (theory.relaxation_times); the seed's own computation gave 12.7 (sphere) and 7.0
+(b/c = 2 spheroid).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class RelaxationFit:
+    tau: float  # mu a / (E h)
+    window: tuple  # (start, end) in t E h / (mu a) after the stop
+    residual: float  # rms residual of ln(D - D0) about the fitted line
+    points: int
+    amplitude: float  # D - D0 at the start of the window
+
+
+def fit_relaxation(t, D, D0: float, t_stop: float, G: float, start: float | None = None,
+                   floor: float = 1e-4) -> RelaxationFit:
+    """Least-squares fit of ln(D - D0) = c - s / tau over the window after the flow stops.
+
+    t, D: frame times (kt) and D_xy. The window starts at `start` (t E h/(mu a) after the stop;
+    default 4, i.e. three of the fast theory times 1.36) and ends where D - D0 falls below
+    `floor` (or at the end of the record).
+    """
+    t = np.asarray(t, float)
+    D = np.asarray(D, float)
+    s = (t - t_stop) / G
+    start = 4.0 if start is None else start
+    y = D - D0
+    sel = (s >= start) & (y > floor)
+    idx = np.nonzero(sel)[0]
+    if idx.size < 3:
+        raise ValueError("fit_relaxation: fewer than 3 frames in the window; run longer after the stop or lower `start`")
+    # the window ends at the first frame below the floor after it starts
+    last = idx[0]
+    while last + 1 < len(s) and sel[last + 1]:
+        last += 1
+    w = np.arange(idx[0], last + 1)
+    A = np.vstack([np.ones(w.size), s[w]]).T
+    coef, *_ = np.linalg.lstsq(A, np.log(y[w]), rcond=None)
+    res = np.log(y[w]) - A @ coef
+    return RelaxationFit(tau=float(-1.0 / coef[1]), window=(float(s[w[0]]), float(s[w[-1]])),
+                         residual=float(np.sqrt(np.mean(res**2))), points=int(w.size), amplitude=float(y[w[0]]))
