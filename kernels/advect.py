@@ -109,7 +109,13 @@ def build(scalar):
         cap = node_capsule[i]
         x[i] = x[i] + g[i] * ((vol0[cap] - vol[cap]) / sums[cap, 1])
 
-    return SimpleNamespace(axpy=axpy, accumulate=accumulate, smooth_rings=smooth_rings,
+    @wp.kernel(module="unique")
+    def max_norm(v: wp.array(dtype=vec3), out: wp.array(dtype=scalar)):
+        """out[0] = max_i |v_i| (out zeroed before)."""
+        i = wp.tid()
+        wp.atomic_max(out, 0, wp.length(v[i]))
+
+    return SimpleNamespace(axpy=axpy, accumulate=accumulate, smooth_rings=smooth_rings, max_norm=max_norm,
                            volume_gradient=volume_gradient, volume_project=volume_project,
                            capsule_volume=capsule_volume, volume_restore=volume_restore)
 
@@ -145,3 +151,8 @@ def launch_volume_restore(k, x, tris, tri_weight, tri_capsule, node_tri_start, n
               inputs=[x, x, tris, tri_weight, node_tri_start, node_tri, node_capsule], outputs=[g, sums])
     wp.launch(k.volume_restore, dim=x.shape[0], device=x.device, inputs=[g, node_capsule, sums, vol, vol0],
               outputs=[x])
+
+
+def launch_max_norm(k, v, out):
+    out.zero_()
+    wp.launch(k.max_norm, dim=v.shape[0], device=v.device, inputs=[v], outputs=[out])

@@ -13,7 +13,12 @@ Passes, in order:
      function evaluated at the mid-points of each one of the three sides").
   2. `edge_sources`: one Stokeslet source per unique edge (grid edges and quad diagonals): position
      at the midpoint, strength the sum over the triangles sharing it (a gather: no atomics).
-  3. `all_pairs`: every target node gathers every source (regular rule everywhere).
+  3. `all_pairs`: every target node gathers every source (regular rule everywhere). On a GPU,
+     `all_pairs_tiled`: blocks of TILE threads (one target each) load TILE sources at a time into
+     shared memory (wp.tile_load, as in Warp's n-body example) and, when targets are few, the sources
+     are split over S thread groups (a 1-D launch of S x n_pad threads) whose partial sums
+     `reduce_partial` adds in a fixed order (deterministic, no atomics). Sources are padded to a
+     multiple of TILE with zero strengths far away.
   4. a sparse correction per target, which swaps the regular rule for a better one where the target
      is on or next to the triangle, and assembles u:
        seed (`near_correction_seed`): on each element with the target at a vertex, eq. (3.5): the
@@ -36,6 +41,9 @@ import warp as wp
 from . import common
 
 
+TILE_SIZE = 128
+
+
 @functools.cache
 def build(scalar):
     C = common.build(scalar)
@@ -44,6 +52,7 @@ def build(scalar):
     zero, half, one = scalar(0.0), scalar(0.5), scalar(1.0)
     third = scalar(1.0 / 3.0)
     stokeslet = C.stokeslet
+    TILE = TILE_SIZE
 
     @wp.func
     def area3(a: vec3, b: vec3, c: vec3):
@@ -293,7 +302,53 @@ def build(scalar):
                 acc += g * (tri_S[to] * third)
         u[m] = grad_u * x0 + acc * coef
 
+    @wp.kernel(module="unique")
+    def all_pairs_tiled(
+        targets: wp.array(dtype=vec3),
+        n_targets: int,
+        n_pad: int,
+        src_x: wp.array(dtype=vec3),
+        src_q: wp.array(dtype=vec3),
+        tiles_per_split: int,
+        partial: wp.array2d(dtype=vec3),
+    ):
+        g = wp.tid()
+        sp = g // n_pad
+        m = g - sp * n_pad
+        x0 = vec3(zero, zero, zero)
+        if m < n_targets:
+            x0 = targets[m]
+        acc = vec3(zero, zero, zero)
+        n_tiles = src_x.shape[0] // TILE
+        k0 = sp * tiles_per_split
+        k1 = wp.min(k0 + tiles_per_split, n_tiles)
+        for k in range(k0, k1):
+            tx = wp.tile_load(src_x, shape=TILE, offset=k * TILE)
+            tq = wp.tile_load(src_q, shape=TILE, offset=k * TILE)
+            for j in range(TILE):
+                acc += stokeslet(tx[j] - x0, tq[j])
+        partial[sp, m] = acc
+
+    @wp.kernel(module="unique")
+    def reduce_partial(partial: wp.array2d(dtype=vec3), far: wp.array(dtype=vec3)):
+        m = wp.tid()
+        acc = vec3(zero, zero, zero)
+        for sp in range(partial.shape[0]):
+            acc += partial[sp, m]
+        far[m] = acc
+
+    @wp.kernel(module="unique")
+    def pad_sources(src_x: wp.array(dtype=vec3), src_q: wp.array(dtype=vec3), n_src: int):
+        s = wp.tid() + n_src
+        far_away = scalar(1.0e6)
+        src_x[s] = vec3(far_away, far_away, far_away)
+        src_q[s] = vec3(zero, zero, zero)
+
     return SimpleNamespace(
+        TILE=TILE,
+        all_pairs_tiled=all_pairs_tiled,
+        reduce_partial=reduce_partial,
+        pad_sources=pad_sources,
         triangle_sources_fem=triangle_sources_fem,
         triangle_sources_seed=triangle_sources_seed,
         edge_sources=edge_sources,
@@ -329,6 +384,41 @@ def launch_edge_sources(k, x, edges, edge_tri_start, edge_tri, tri_q, src_x, src
 def launch_all_pairs(k, targets, src_x, src_q, far):
     wp.launch(k.all_pairs, dim=targets.shape[0], device=targets.device, inputs=[targets, src_x, src_q],
               outputs=[far])
+
+
+class TiledAllPairs:
+    """Launch plan of `all_pairs_tiled` for a fixed number of targets and sources (GPU).
+
+    S (splits) is chosen so that S x n_pad threads fill the GPU (about `threads` of them) when the
+    targets are few; buffers are allocated once."""
+
+    def __init__(self, k, n_targets: int, n_src_pad: int, device, vec3, threads: int = 1 << 17):
+        self.k = k
+        self.n_targets = n_targets
+        T = k.TILE
+        self.n_pad = (n_targets + T - 1) // T * T
+        n_tiles = n_src_pad // T
+        splits = max(1, min(n_tiles, threads // self.n_pad))
+        self.tiles_per_split = (n_tiles + splits - 1) // splits
+        self.splits = (n_tiles + self.tiles_per_split - 1) // self.tiles_per_split
+        self.partial = wp.zeros((self.splits, self.n_pad), dtype=vec3, device=device)
+
+    def __call__(self, targets, src_x, src_q, far):
+        k = self.k
+        wp.launch(k.all_pairs_tiled, dim=self.splits * self.n_pad, block_dim=k.TILE, device=targets.device,
+                  inputs=[targets, self.n_targets, self.n_pad, src_x, src_q, self.tiles_per_split],
+                  outputs=[self.partial])
+        wp.launch(k.reduce_partial, dim=self.n_targets, device=targets.device, inputs=[self.partial], outputs=[far])
+
+
+def padded(n: int) -> int:
+    return (n + TILE_SIZE - 1) // TILE_SIZE * TILE_SIZE
+
+
+def launch_pad_sources(k, src_x, src_q, n_src):
+    n_pad = src_x.shape[0] - n_src
+    if n_pad > 0:
+        wp.launch(k.pad_sources, dim=n_pad, device=src_x.device, inputs=[src_x, src_q, n_src])
 
 
 def launch_near_correction(k, x, tris, tri_weight, tri_S, corner, tri_q, near_start, near, gl_s, gl_w, sub_l,

@@ -15,7 +15,7 @@ from helpers import make_model  # noqa: E402
 from warpcapsule import simulation  # noqa: E402
 
 CASES = {
-    "energy_16x8": {"capsule.grid": [16, 8], "membrane.G": 0.05, "time.dt": 0.01, "time.t_end": 0.5,
+    "energy_16x8": {"capsule.grid": [16, 8], "membrane.G": 0.05, "time.integrator": "rk2", "time.dt": 0.01, "time.t_end": 0.5,
                     "output.every": 10},
     "seed_16x8": {"capsule.grid": [16, 8], "membrane.G": 0.05, "membrane.forces": "seed",
                   "time.integrator": "euler", "time.dt": 0.005, "time.t_end": 0.5, "output.every": 20},

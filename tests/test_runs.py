@@ -103,7 +103,17 @@ def test_smoothing_filter_removes_sawtooth_and_keeps_smooth_rings():
     np.testing.assert_allclose(smoothed[0], X[0])  # poles untouched
 
 
-def test_seed_scheme_with_smoothing_runs():
-    s, r = run(**{"capsule.grid": [8, 4], "membrane.forces": "seed", "time.integrator": "euler",
-                  "time.dt": 0.01, "time.t_end": 0.2, "numerics.smoothing": True})
-    assert np.isfinite(s.series("D_xy")).all()
+def test_seed_scheme_with_smoothing_shrinks_rings_as_predicted():
+    """The five-point filter shrinks an N-node ring by (1 - cos 2 pi/N)^2 / 8 per application, so the
+    seed's smoothing after every step costs volume (0.29 % per step on 16 x 8): measured against it."""
+    s, r = run(**{"capsule.grid": [16, 8], "membrane.forces": "seed", "time.integrator": "euler",
+                  "time.dt": 0.005, "time.t_end": 0.025, "numerics.smoothing": True, "output.every": 1,
+                  "checks.volume": 0.5})
+    V = s.series("volume")
+    shrink = 1 - (1 - np.cos(2 * np.pi / 16)) ** 2 / 8
+    per_step = V[-1] ** (1 / 5)
+    assert shrink**2 * 0.99 < per_step < shrink ** 1.5  # rings only: between r^2 and r^1.5 of a sphere's volume
+    s2, _ = run(**{"capsule.grid": [16, 8], "membrane.forces": "seed", "time.integrator": "euler",
+                   "time.dt": 0.005, "time.t_end": 0.05, "numerics.smoothing": True, "numerics.smoothing_every": 5,
+                   "output.every": 1})
+    assert s2.series("volume")[-1] > V[-1]  # two applications instead of five

@@ -26,7 +26,8 @@ def test_defaults_round_trip():
         ("[capsule]\naspect = 2.0", "capsule.aspect", "spheroid"),
         ("[flow]\nviscosity_ratio = 5.0", "flow.viscosity_ratio", "only 1.0"),
         ("[time]\nintegrator = 'leapfrog'", "time.integrator", "'euler'"),
-        ("[time]\ndt = 'fast'", "time.dt", "type"),
+        ("[time]\ndt = 'fast'", "time.dt", '"auto"'),
+        ("[time]\ndt = 'auto'\nintegrator = 'rk2'", "time.dt", "'rk23'"),
         ("[time]\ndt = 0", "time.dt", "> 0"),
         ("[output]\nevery = 0", "output.every", ">= 1"),
         ("[membrane]\nfoo = 1", "membrane.foo", "allowed keys of [membrane] are law, G"),
@@ -44,7 +45,7 @@ def test_bad_scene_names_field(text, field, allowed):
 
 
 def test_overrides_parse_and_validate():
-    s = sc.load(text="", overrides=sc.parse_overrides(["membrane.G=0.1", "capsule.grid=[24, 12]", "time.integrator=rk4"]))
+    s = sc.load(text="", overrides=sc.parse_overrides(["membrane.G=0.1", "capsule.grid=[24, 12]", "time.integrator=rk4", "time.dt=0.01"]))
     assert s.membrane.G == 0.1 and tuple(s.capsule.grid) == (24, 12) and s.time.integrator == "rk4"
     with pytest.raises(sc.SceneError, match="membrane.G"):
         sc.load(text="", overrides=sc.parse_overrides(["membrane.G=0"]))

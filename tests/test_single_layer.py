@@ -116,3 +116,20 @@ def test_sphere_identities_fine_grid():
     assert e["const"] < 2.5e-3 and e["rot"] < 4e-3 and e["E"] < 5.5e-3, e
     s = identity_errors(64, 32, forces="seed")
     assert s["const"] <= 3.4e-3, s
+
+
+@pytest.mark.parametrize("precision", ["fp64", "fp32"])
+def test_tiled_far_field_equals_the_simple_loop(device, precision):
+    """The GPU's tiled, source-split all-pairs kernel against the one-thread-per-target loop."""
+    from warpcapsule import model as mdl
+
+    m, x = sphere_model(16, 8, device, precision)
+    rng = np.random.default_rng(5)
+    dens = rng.standard_normal(x.shape)
+    xa = wp.array(x, dtype=m.types.vec3, device=device)
+    u_loop = mdl.Velocity(m, tiled=False).single_layer(xa, dens)
+    v = mdl.Velocity(m, tiled=True)
+    assert v.far_field.splits > 1  # the 114 targets are few: the sources are split
+    u_tiled = v.single_layer(xa, dens)
+    tol = 1e-13 if precision == "fp64" else 1e-5
+    np.testing.assert_allclose(u_tiled, u_loop, atol=tol * np.abs(u_loop).max())

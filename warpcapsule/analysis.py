@@ -236,8 +236,9 @@ class ParticleStress:
         SB = np.zeros((nc, 3, 3))
         b = self.vel.buf
         if self.vel.forces == "energy":
-            q = b["src_q"].numpy().astype(np.float64)
-            xs = b["src_x"].numpy().astype(np.float64)
+            ns = self.vel.n_src
+            q = b["src_q"].numpy()[:ns].astype(np.float64)
+            xs = b["src_x"].numpy()[:ns].astype(np.float64)
             np.add.at(SA, self.src_capsule, np.einsum("si,sj->sij", q, xs))
             Tt, _, S, _ = self.tri.triangles(sim)
             np.add.at(SB, self.tri.cap, S[:, None, None] * Tt)

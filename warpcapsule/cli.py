@@ -4,6 +4,8 @@
     warpcapsule check SCENE            validate a scene and print it with every default filled in
     warpcapsule stability SCENE        eigenvalues of the velocity linearised about the unstressed shape
     warpcapsule report OUT.h5          figures and a markdown summary of a run
+    warpcapsule critical-G SCENE       bracket the critical G by bisection between steady and unsteady runs
+    warpcapsule convergence SCENE      error against run time over grids, time steps, integrators, precisions
 SCENE is a TOML file or the name of a bundled scene (default, seed, spheroid, ...).
 """
 
@@ -107,6 +109,46 @@ def cmd_report(args) -> int:
     return 0
 
 
+def cmd_critical(args) -> int:
+    from . import critical
+
+    scene, path = load_scene(args)
+    try:
+        probes, (lo, hi) = critical.bracket(scene, args.low, args.high, args.iterations, args.t_max, args.device)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    N, M = scene.capsule.grid
+    print(f"critical G for {path} on {N}x{M} (steady by kt = {args.t_max:g}): between {lo:.5g} (steady) and "
+          f"{hi:.5g} (not steady)")
+    return 0
+
+
+def cmd_convergence(args) -> int:
+    from . import convergence as cv
+
+    scene, path = load_scene(args)
+    grids = [tuple(int(v) for v in g.split("x")) for g in args.grids.split(",")]
+    if args.tols:
+        dts, tols = ["auto"], [float(v) for v in args.tols.split(",")]
+    else:
+        dts, tols = [float(v) for v in args.dts.split(",")], None
+    outputs = args.outputs.split(",")
+    for o in outputs:
+        if not (o.startswith("D_xy@") or o in ("D_inf", "theta_inf", "volume", "Sxy")):
+            print(f"error: --outputs {o!r}: allowed D_xy@T, D_inf, theta_inf, volume, Sxy", file=sys.stderr)
+            return 2
+    runs, refs, orders = cv.study(scene, grids, dts, args.integrators.split(","), args.precisions.split(","), outputs,
+                                  args.device, tols)
+    out = Path(args.out)
+    for p in cv.write(out, str(path), runs, refs, orders, outputs, args.device):
+        print(f"wrote {p}")
+    for o in outputs:
+        for line in cv.recommend(runs, refs, o):
+            print(line)
+    return 0
+
+
 def main(argv=None) -> int:
     from . import scene as sc
 
@@ -138,6 +180,25 @@ def main(argv=None) -> int:
     q.add_argument("run", help="OUT.h5 of a run")
     q.add_argument("--out", default=None, help="folder for the report (default: OUT_report/ beside OUT.h5)")
     q.set_defaults(func=cmd_report)
+
+    q = sub.add_parser("critical-G", help="bracket the G above which no steady shape is reached")
+    scene_args(q)
+    q.add_argument("--low", type=float, default=0.05, help="a steady G")
+    q.add_argument("--high", type=float, default=1.0, help="an unsteady G")
+    q.add_argument("--iterations", type=int, default=5)
+    q.add_argument("--t-max", type=float, default=20.0, help="kt by which a run must be steady")
+    q.set_defaults(func=cmd_critical)
+
+    q = sub.add_parser("convergence", help="error against run time over grids, time steps, integrators, precisions")
+    scene_args(q)
+    q.add_argument("--grids", default="8x4,16x8,24x12,32x16")
+    q.add_argument("--dts", default="0.02,0.01,0.005", help="fixed time steps, coarse to fine")
+    q.add_argument("--tols", default=None, help='tolerances for dt = "auto" instead of --dts, loose to tight')
+    q.add_argument("--integrators", default="rk2")
+    q.add_argument("--precisions", default="fp64")
+    q.add_argument("--outputs", default="D_inf", help="D_xy@T, D_inf, theta_inf, volume, Sxy (comma-separated)")
+    q.add_argument("--out", default="convergence", help="folder for convergence.{csv,md,png}")
+    q.set_defaults(func=cmd_convergence)
 
     args = p.parse_args(argv)
     try:

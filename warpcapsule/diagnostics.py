@@ -122,33 +122,33 @@ def centroids(x: np.ndarray, tris, weight, tri_start):
     return C / V[:, None]
 
 
-def sawtooth(x: np.ndarray, rings: np.ndarray, meridians: np.ndarray) -> float:
-    """Grid-scale (node-to-node) oscillation of the node positions, relative to the capsule size.
+def loop_sawtooth(p: np.ndarray) -> float:
+    """Grid-scale content of a closed loop of points (n, 3): sqrt of the fraction of its position
+    energy about the centroid in the discrete Fourier modes k in [ceil(3n/8), n - ceil(3n/8)].
+    A node-to-node pattern of amplitude a on a loop of radius R gives about a / (R sqrt 2) whatever
+    its direction (radial, tangential, axial: it lands at k = n/2 and n/2 +- 1); a smooth loop gives
+    the exponentially small content of its shape there."""
+    n = len(p)
+    a = p - p.mean(axis=0)
+    total = np.sum(a * a)
+    if total == 0:
+        return 0.0
+    F = np.fft.fft(a, axis=0)
+    khi = (3 * n + 7) // 8
+    high = np.sum(np.abs(F[khi:n - khi + 1]) ** 2)
+    return float(np.sqrt(high / (n * total)))
 
-    For every xi-line (ring, N nodes) and every great circle made of two opposite eta-lines (2M
-    nodes), the Nyquist component |sum_j (-1)^j x_j| / n of the node positions, i.e. the amplitude
-    of the highest mode the loop can carry, divided by the loop's rms distance from its centroid;
-    the maximum over loops. A smooth shape gives ~1e-16 (plus the mode's exponentially small
-    content); the seed's sawtooth instability grows it. Loops with an odd node count are skipped.
-    """
+
+def sawtooth(x: np.ndarray, rings: np.ndarray, meridians: np.ndarray) -> float:
+    """Grid-scale (node-to-node) oscillation: the largest `loop_sawtooth` over the xi-lines (rings) and
+    the great circles made of two opposite eta-lines; loops with an odd node count are skipped.
+    NumPy twin of kernels/health.py: loop_nyquist (which does loops of any length)."""
     loops = [r for r in rings]
     N = meridians.shape[0]
     if N % 2 == 0:
         for j in range(N // 2):
             loops.append(np.concatenate([meridians[j], meridians[j + N // 2][-2:0:-1]]))
-    worst = 0.0
-    for loop in loops:
-        n = len(loop)
-        if n % 2:
-            continue
-        p = x[loop]
-        sign = (-1.0) ** np.arange(n)
-        nyq = np.linalg.norm((sign[:, None] * p).sum(axis=0)) / n
-        c = p.mean(axis=0)
-        size = np.sqrt(np.mean(np.sum((p - c) ** 2, axis=1)))
-        if size > 0:
-            worst = max(worst, nyq / size)
-    return worst
+    return max((loop_sawtooth(x[lp]) for lp in loops if len(lp) % 2 == 0), default=0.0)
 
 
 class Diagnostics:

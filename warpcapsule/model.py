@@ -346,7 +346,8 @@ class State:
 class Velocity:
     """u = u_inf + coef sum_t int G . f dS at the nodes, from the scene's passes."""
 
-    def __init__(self, model: Model):
+    def __init__(self, model: Model, tiled: bool | None = None):
+        """tiled: the far field by the tiled, source-split kernel (default: on a GPU only)."""
         self.model = model
         s = model.scalar
         T = model.types
@@ -354,6 +355,9 @@ class Velocity:
         d = model.device
         n, ne, nt = model.n_nodes, model.mesh.elements.shape[0], model.mesh.triangles.shape[0]
         ns = model.mesh.edges.shape[0]
+        self.n_src = ns
+        self.tiled = wp.get_device(d).is_cuda if tiled is None else tiled
+        ns_alloc = single_layer.padded(ns) if self.tiled else ns
         self.k_mem = membrane.build(s)
         self.k_tr = traction.build(s)
         self.k_sl = single_layer.build(s)
@@ -366,8 +370,8 @@ class Velocity:
             corner=z(T.vec3, 3 * nt),
             tri_q=z(T.vec3, 3 * nt),
             tri_S=z(s, nt),
-            src_x=z(T.vec3, ns),
-            src_q=z(T.vec3, ns),
+            src_x=z(T.vec3, ns_alloc),
+            src_q=z(T.vec3, ns_alloc),
             far=z(T.vec3, n),
         )
         b = self.buf
@@ -430,10 +434,15 @@ class Velocity:
                     self.k_sl, x, A["tris"], A["tri_weight"], A["tri_pole_corner"], b["f"], b["corner"],
                     b["tri_q"], b["tri_S"])),
             ]
+        if self.tiled:
+            single_layer.launch_pad_sources(self.k_sl, b["src_x"], b["src_q"], ns)
+            self.far_field = single_layer.TiledAllPairs(self.k_sl, n, ns_alloc, d, T.vec3)
+        else:
+            self.far_field = lambda x, sx, sq, far: single_layer.launch_all_pairs(self.k_sl, x, sx, sq, far)
         self.passes += [
             ("edge_sources", lambda x: single_layer.launch_edge_sources(
                 self.k_sl, x, A["edges"], A["edge_tri_start"], A["edge_tri"], b["tri_q"], b["src_x"], b["src_q"])),
-            ("all_pairs", lambda x: single_layer.launch_all_pairs(self.k_sl, x, b["src_x"], b["src_q"], b["far"])),
+            ("all_pairs", lambda x: self.far_field(x, b["src_x"], b["src_q"], b["far"])),
         ]
         vc = model.scene.numerics.volume_correction
         self.volume_correction = vc == "on" or (vc == "auto" and self.forces == "energy")
@@ -492,7 +501,7 @@ class Velocity:
                                                      b["f"], b["corner"], b["tri_q"], b["tri_S"])
         single_layer.launch_edge_sources(self.k_sl, x, A["edges"], A["edge_tri_start"], A["edge_tri"], b["tri_q"],
                                          b["src_x"], b["src_q"])
-        single_layer.launch_all_pairs(self.k_sl, x, b["src_x"], b["src_q"], b["far"])
+        self.far_field(x, b["src_x"], b["src_q"], b["far"])
         if per_element:
             single_layer.launch_near_correction_seed(
                 self.k_sl, x, A["tris"], b["tri_S"], b["tri_q"], A["elem_tri_start"], b["elem_f"], b["elem_area"],

@@ -37,6 +37,12 @@ def _positive(v):
     return None if v > 0 else "must be > 0"
 
 
+def _dt(v):
+    if isinstance(v, str):
+        return None if v == "auto" else 'must be a number > 0 or "auto"'
+    return _positive(v)
+
+
 def _grid(v):
     if len(v) != 2 or not all(isinstance(k, int) and not isinstance(k, bool) for k in v):
         return "must be [N, M], two integers"
@@ -97,9 +103,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
                         check=_schedule),
     },
     "time": {
-        "dt": Key(0.005, NUM, "time step k dt", check=_positive),
+        "dt": Key("auto", (int, float, str), 'time step k dt, or "auto": adaptive (embedded error estimate, '
+                  'capped at the explicit stability estimate)', check=_dt),
         "t_end": Key(2.0, NUM, "final time k t", check=_positive),
-        "integrator": Key("rk2", str, "explicit integrator", None),  # checked against the registry
+        "integrator": Key("rk23", str, "explicit integrator", None),  # checked against the registry
+        "tol": Key(1e-5, NUM, 'dt = "auto": largest local error of a step in node position (units of a)',
+                   check=_positive),
+        "dt_max": Key(0.05, NUM, 'dt = "auto": largest step', check=_positive),
     },
     "numerics": {
         "near_rings": Key(2, int, "element rings around a target that get the refined rule (energy forces)",
@@ -115,7 +125,24 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                check=lambda v: None if 1 <= v <= 200 else "must be in 1..200"),
         "volume_correction": Key("auto", str, "project the velocity on dV/dt = 0 per capsule (auto: on for energy "
                                  "forces, off for the seed's)", ("auto", "on", "off")),
+        "cuda_graph": Key(True, bool, "fixed steps on a GPU: capture a step as a CUDA graph and replay it"),
         "smoothing": Key(False, bool, "seed's five-point smoothing along xi-lines after each step"),
+        "smoothing_every": Key(1, int, "steps between smoothings (the filter shrinks an N-node ring by "
+                               "(1 - cos(2 pi/N))^2 / 8 each time)", check=lambda v: None if v >= 1 else "must be >= 1"),
+    },
+    "checks": {
+        "every": Key(1, int, "steps between health checks", check=lambda v: None if v >= 1 else "must be >= 1"),
+        "sawtooth": Key(0.05, NUM, "fatal grid-scale oscillation (Nyquist mode / loop size)", check=_positive),
+        "min_area": Key(0.01, NUM, "fatal: a triangle's area below this fraction of its unstressed area", check=_positive),
+        "normal_angle": Key(75.0, NUM, "fatal: degrees between a triangle's normal and its nodes' normals "
+                            "(unresolved curvature; 90 = folded)", check=lambda v: None if 0 < v < 90 else "must be in (0, 90)"),
+        "aspect_growth": Key(100.0, NUM, "fatal: growth of a triangle's aspect ratio over the unstressed one",
+                             check=lambda v: None if v > 1 else "must be > 1"),
+        "volume": Key(0.02, NUM, "fatal |V/V0 - 1|", check=_positive),
+        "steady_window": Key(2.0, NUM, "kt window of the steady-state detector", check=_positive),
+        "steady_tol": Key(2e-3, NUM, "D_xy settled within this over the window", check=_positive),
+        "steady_theta": Key(0.02, NUM, "theta settled within this (radians) over the window", check=_positive),
+        "stop_when_steady": Key(False, bool, "end the run once every capsule is steady"),
     },
     "output": {
         "every": Key(10, int, "steps between frames", check=lambda v: None if v >= 1 else "must be >= 1"),
@@ -178,6 +205,7 @@ class Scene:
     flow: Any
     time: Any
     numerics: Any
+    checks: Any
     output: Any
     source: str = ""
 
@@ -192,7 +220,7 @@ class Scene:
             d["capsule"] = caps[0]
         else:
             d["capsule"] = caps
-        for name in ("membrane", "flow", "time", "numerics", "output"):
+        for name in ("membrane", "flow", "time", "numerics", "checks", "output"):
             d[name] = getattr(self, name).as_dict()
         return d
 
@@ -292,13 +320,17 @@ def from_dict(d: dict, source: str = "") -> Scene:
             raise SceneError(f'{tag}.profile: only allowed with shape = "table"')
         if c.shape == "sphere" and c.aspect != 1.0:
             raise SceneError(f'{tag}.aspect = {c.aspect!r}: only allowed with shape = "spheroid"')
-    sc = {n: _section(n, d.get(n)) for n in ("membrane", "flow", "time", "numerics", "output")}
+    sc = {n: _section(n, d.get(n)) for n in ("membrane", "flow", "time", "numerics", "checks", "output")}
     from . import stepper  # the integrator registry
 
     if sc["time"].integrator not in stepper.INTEGRATORS:
         raise SceneError(
             f"time.integrator = {sc['time'].integrator!r}: allowed values are "
             f"{', '.join(map(repr, stepper.INTEGRATORS))}")
+    if sc["time"].dt == "auto" and not stepper.INTEGRATORS[sc["time"].integrator].adaptive:
+        adaptive = [k for k, v in stepper.INTEGRATORS.items() if v.adaptive]
+        raise SceneError(f'time.dt = "auto": needs an adaptive time.integrator ({", ".join(map(repr, adaptive))}), '
+                         f"not {sc['time'].integrator!r}; or give time.dt a number")
     if sc["membrane"].forces == "seed" and len(caps) > 1:
         raise SceneError('membrane.forces = "seed": one capsule only; use "energy" for several')
     return Scene(capsules=caps, source=source, **sc)

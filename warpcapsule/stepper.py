@@ -120,7 +120,27 @@ def min_spacing(N: int, M: int, aspect: float = 1.0) -> float:
 
 
 def explicit_dt_limit(N: int, M: int, G: float, forces: str = "energy", integrator: str = "rk2",
-                      aspect: float = 1.0) -> float:
-    """Estimate of the largest stable k dt of an explicit integrator: r / rho (see C_RHO)."""
-    rho = C_RHO[forces] / (G * min_spacing(N, M, aspect))
+                      aspect: float = 1.0, law: str = "seed", C: float = 1.0) -> float:
+    """Estimate of the largest stable k dt of an explicit integrator: r / rho (see C_RHO).
+
+    The grid-scale modes see the sum of the area and shear moduli, Ks + Gs = alpha2 + 2 alpha3
+    (4 Eh / 3 for the seed's and the neo-Hookean law; (2 Eh / 3)(1 + C/B) for Skalak's), so rho is
+    scaled by (Ks + Gs) / (4 Eh / 3). Checked with fixed steps (tests/test_health.py,
+    scripts/stability_report.py): runs at 1.0 times the estimate are stable, at 1.2-1.5 times they fold.
+    """
+    from . import laws
+
+    _, a2, a3 = laws.get(law).alphas(G, C)
+    stiffness = (a2 + 2.0 * a3) * G / (4.0 / 3.0)
+    rho = C_RHO[forces] * stiffness / (G * min_spacing(N, M, aspect))
     return REAL_AXIS_LIMIT[integrator] / rho
+
+
+def scene_dt_limit(scene) -> float:
+    """explicit_dt_limit for a scene (the smallest over its capsules)."""
+    m = scene.membrane
+    out = []
+    for c in scene.capsules:
+        aspect = c.aspect if c.shape == "spheroid" else 1.0
+        out.append(explicit_dt_limit(c.grid[0], c.grid[1], m.G, m.forces, scene.time.integrator, aspect, m.law, m.C))
+    return min(out)

@@ -1,0 +1,228 @@
+"""Performance of the single-layer sum and of whole time steps, side by side in one run on one device.
+
+    python scripts/benchmark.py --device cuda:0 --out bench_gpu     # on a GPU host (PyTorch compared there)
+    python scripts/benchmark.py --device cpu --out bench_cpu --small # the CPU against NumPy
+
+A. The all-pairs single-layer sum alone (targets = nodes, sources = edge midpoints with strengths),
+   in pair evaluations per second, fp64 and fp32, for one capsule on grids up to 512x256 and for
+   several capsules of 64x32: warpcapsule's kernel (tiled on a GPU), against a plain chunked
+   PyTorch version on the same GPU (or NumPy on the CPU), checked equal, with the ratio. The
+   Stokeslet G.q = q/r + r (r.q)/r^3 costs about 25 flops per pair (3 sub, 5 for r.r, 1 sqrt and
+   1 divide counted as 4 each, 2 mul, 5 for r.q, 6 for the two fused updates); the fraction of
+   peak uses the card's fp32 and fp64 (non-tensor) peaks given by --peak-fp32/--peak-fp64 (TFLOP/s).
+B. Whole RK2 steps (membrane forces, load density, sources, all-pairs, near-singular correction,
+   volume constraint, advection) in steps per second for grids 16x8 to 256x128, eagerly and replayed
+   as a CUDA graph.
+Writes benchmark.md (and .csv) into --out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+import warp as wp
+
+from warpcapsule import grid as gridmod
+from warpcapsule import model as mdl
+from warpcapsule import scene as sc
+from warpcapsule import simulation as sim
+from warpcapsule.kernels import common, single_layer
+
+FLOPS_PER_PAIR = 25
+
+
+def timed(fn, sync, reps=None, min_time=0.3):
+    fn()
+    sync()
+    n = 0
+    t0 = time.perf_counter()
+    while True:
+        fn()
+        n += 1
+        if reps and n >= reps:
+            break
+        if not reps and time.perf_counter() - t0 > min_time and n >= 3:
+            break
+    sync()
+    return (time.perf_counter() - t0) / n
+
+
+def capsule_points(grids, spacing=3.0):
+    """Targets (nodes) and sources (edge midpoints) of capsules on a square lattice in the xy-plane."""
+    gs = [gridmod.build_grid(N, M) for N, M in grids]
+    side = int(math.ceil(math.sqrt(len(gs))))
+    pos = [g.directions + spacing * np.array([i % side, i // side, 0.0]) for i, g in enumerate(gs)]
+    mesh = gridmod.concatenate(gs, pos)
+    src = 0.5 * (mesh.X[mesh.edges[:, 0]] + mesh.X[mesh.edges[:, 1]])
+    rng = np.random.default_rng(7)
+    return mesh.X, src, rng.standard_normal(src.shape)
+
+
+def torch_all_pairs(tgt, src, q, chunk_bytes=2 << 30):
+    import torch
+
+    n, ns = tgt.shape[0], src.shape[0]
+    out = torch.empty_like(tgt)
+    chunk = max(1, int(chunk_bytes / (ns * 3 * tgt.element_size() * 4)))
+    for i in range(0, n, chunk):
+        r = src[None, :, :] - tgt[i:i + chunk, None, :]
+        inv = torch.rsqrt((r * r).sum(-1))
+        rq = (r * q[None]).sum(-1)
+        out[i:i + chunk] = (q[None] * inv[..., None] + r * (rq * inv**3)[..., None]).sum(1)
+    return out
+
+
+def numpy_all_pairs(tgt, src, q, chunk=64):
+    out = np.zeros_like(tgt)
+    for i in range(0, len(tgt), chunk):
+        r = src[None] - tgt[i:i + chunk, None]
+        inv = 1.0 / np.sqrt(np.sum(r * r, -1))
+        rq = np.sum(r * q[None], -1)
+        out[i:i + chunk] = np.sum(q[None] * inv[..., None] + r * (rq * inv**3)[..., None], 1)
+    return out
+
+
+def part_a(device, cases, precisions, peaks, rows, use_torch):
+    dev = wp.get_device(device)
+    sync = lambda: wp.synchronize_device(device)  # noqa: E731
+    for label, grids in cases:
+        X, S, Q = capsule_points(grids)
+        n, ns = len(X), len(S)
+        for prec in precisions:
+            scalar = wp.float64 if prec == "fp64" else wp.float32
+            T = common.types(scalar)
+            k = single_layer.build(scalar)
+            tgt = wp.array(X, dtype=T.vec3, device=device)
+            far = wp.zeros(n, dtype=T.vec3, device=device)
+            if dev.is_cuda:
+                nsp = single_layer.padded(ns)
+                sx = wp.array(np.vstack([S, np.zeros((nsp - ns, 3))]), dtype=T.vec3, device=device)
+                sq = wp.array(np.vstack([Q, np.zeros((nsp - ns, 3))]), dtype=T.vec3, device=device)
+                single_layer.launch_pad_sources(k, sx, sq, ns)
+                plan = single_layer.TiledAllPairs(k, n, nsp, device, T.vec3)
+                fn = lambda: plan(tgt, sx, sq, far)  # noqa: E731
+                kind = f"warp tiled (S={plan.splits})"
+            else:
+                sx = wp.array(S, dtype=T.vec3, device=device)
+                sq = wp.array(Q, dtype=T.vec3, device=device)
+                fn = lambda: single_layer.launch_all_pairs(k, tgt, sx, sq, far)  # noqa: E731
+                kind = "warp"
+            t_w = timed(fn, sync)
+            u_w = far.numpy().astype(np.float64)
+            if dev.is_cuda and use_torch:
+                import torch
+
+                tdt = torch.float64 if prec == "fp64" else torch.float32
+                tt = torch.tensor(X, dtype=tdt, device="cuda")
+                ts = torch.tensor(S, dtype=tdt, device="cuda")
+                tq = torch.tensor(Q, dtype=tdt, device="cuda")
+                res = {}
+                t_o = timed(lambda: res.__setitem__("u", torch_all_pairs(tt, ts, tq)), torch.cuda.synchronize)
+                u_o = res["u"].cpu().numpy().astype(np.float64)
+                other = "pytorch"
+            elif not dev.is_cuda and n * ns <= 4e7:
+                Xc, Sc, Qc = (a.astype(np.float64 if prec == "fp64" else np.float32) for a in (X, S, Q))
+                res = {}
+                t_o = timed(lambda: res.__setitem__("u", numpy_all_pairs(Xc, Sc, Qc)), lambda: None)
+                u_o = res["u"].astype(np.float64)
+                other = "numpy"
+            else:
+                t_o, u_o, other = float("nan"), None, "-"
+            err = float(np.abs(u_w - u_o).max() / np.abs(u_o).max()) if u_o is not None else float("nan")
+            pairs = n * ns
+            rate = pairs / t_w
+            peak = peaks.get(prec)
+            frac = rate * FLOPS_PER_PAIR / (peak * 1e12) if peak else float("nan")
+            rows.append(dict(part="A", case=label, precision=prec, targets=n, sources=ns, kind=kind,
+                             ms=t_w * 1e3, pairs_per_s=rate, other=other, other_ms=t_o * 1e3,
+                             other_pairs_per_s=pairs / t_o if np.isfinite(t_o) else float("nan"),
+                             ratio=t_o / t_w if np.isfinite(t_o) else float("nan"), rel_diff=err, peak_fraction=frac))
+            r = rows[-1]
+            print(f"A {label:18s} {prec} n={n:7d} ns={ns:7d} {kind:18s} {r['ms']:9.3f} ms {rate:.3g} pairs/s "
+                  f"({100 * frac:.1f} % of peak) | {other} {r['other_ms']:9.3f} ms ratio {r['ratio']:.1f} diff {err:.1e}",
+                  flush=True)
+
+
+def part_b(device, grids, precisions, rows, steps=30):
+    dev = wp.get_device(device)
+    for N, M in grids:
+        for prec in precisions:
+            for graph in ((False, True) if dev.is_cuda else (False,)):
+                scene = sc.from_dict({"capsule": {"grid": [N, M]}, "membrane": {"G": 0.05},
+                                      "time": {"integrator": "rk2", "dt": 1e-5, "t_end": 1.0},
+                                      "numerics": {"cuda_graph": graph}, "output": {"frames": False}})
+                m = mdl.Model.from_scene(scene, device=device, precision=prec)
+                s = sim.Simulation(m, checks=[])
+                s._advance(1e-5)
+                s._advance(1e-5)  # compile, capture
+                sync = lambda: wp.synchronize_device(device)  # noqa: E731
+                t = timed(lambda: s._advance(1e-5), sync, reps=steps if N >= 128 else None)
+                rows.append(dict(part="B", case=f"{N}x{M}", precision=prec, targets=m.n_nodes, graph=graph,
+                                 ms=t * 1e3, steps_per_s=1.0 / t))
+                print(f"B {N}x{M} {prec} graph={graph}: {t * 1e3:.3f} ms/step = {1 / t:.1f} RK2 steps/s", flush=True)
+
+
+def write(out: Path, rows, device, peaks):
+    out.mkdir(parents=True, exist_ok=True)
+    dev = wp.get_device(device)
+    head = f"device {device}: {dev.name}; host {platform.processor() or platform.machine()}; warp {wp.config.version}"
+    md = [f"# Benchmark", "", head, "",
+          f"Peaks used for the fraction: fp32 {peaks.get('fp32')} TFLOP/s, fp64 {peaks.get('fp64')} TFLOP/s; "
+          f"{FLOPS_PER_PAIR} flops per pair.", "",
+          "## A. Single-layer all-pairs sum", "",
+          "| case | precision | targets | sources | kernel | ms | pairs/s | % of peak | compared | ms | pairs/s | speed-up | max rel. diff |",
+          "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for r in rows:
+        if r["part"] == "A":
+            md.append(f"| {r['case']} | {r['precision']} | {r['targets']} | {r['sources']} | {r['kind']} | {r['ms']:.3f} | "
+                      f"{r['pairs_per_s']:.3g} | {100 * r['peak_fraction']:.1f} | {r['other']} | {r['other_ms']:.3f} | "
+                      f"{r['other_pairs_per_s']:.3g} | {r['ratio']:.1f} | {r['rel_diff']:.1e} |")
+    md += ["", "## B. Whole RK2 time steps", "", "| grid | nodes | precision | CUDA graph | ms/step | steps/s |",
+           "| --- | --- | --- | --- | --- | --- |"]
+    for r in rows:
+        if r["part"] == "B":
+            md.append(f"| {r['case']} | {r['targets']} | {r['precision']} | {r['graph']} | {r['ms']:.3f} | {r['steps_per_s']:.1f} |")
+    (out / "benchmark.md").write_text("\n".join(md) + "\n")
+    keys = sorted({k for r in rows for k in r})
+    with open(out / "benchmark.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+    print("\n".join(md))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--out", default="bench")
+    ap.add_argument("--small", action="store_true", help="small sizes (the CPU, or a smoke test)")
+    ap.add_argument("--peak-fp32", type=float, default=None, help="TFLOP/s (H100 SXM: 67)")
+    ap.add_argument("--peak-fp64", type=float, default=None, help="TFLOP/s (H100 SXM: 34)")
+    ap.add_argument("--no-torch", action="store_true")
+    ap.add_argument("--parts", default="A,B")
+    a = ap.parse_args(argv)
+    wp.init()
+    peaks = {k: v for k, v in (("fp32", a.peak_fp32), ("fp64", a.peak_fp64)) if v}
+    rows = []
+    if a.small:
+        cases = [("1 x 16x8", [(16, 8)]), ("1 x 32x16", [(32, 16)]), ("1 x 64x32", [(64, 32)])]
+        grids_b = [(16, 8), (32, 16)]
+    else:
+        cases = [("1 x 64x32", [(64, 32)]), ("1 x 128x64", [(128, 64)]), ("1 x 256x128", [(256, 128)]),
+                 ("1 x 512x256", [(512, 256)]), ("16 x 64x32", [(64, 32)] * 16), ("64 x 64x32", [(64, 32)] * 64)]
+        grids_b = [(16, 8), (32, 16), (64, 32), (128, 64), (256, 128)]
+    if "A" in a.parts:
+        part_a(a.device, cases, ("fp64", "fp32"), peaks, rows, not a.no_torch)
+    if "B" in a.parts:
+        part_b(a.device, grids_b, ("fp64", "fp32"), rows)
+    write(Path(a.out), rows, a.device, peaks)
+
+
+if __name__ == "__main__":
+    main()

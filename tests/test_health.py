@@ -1,0 +1,174 @@
+"""Health checks, adaptive steps and the steady-state detector (warpcapsule/health.py, simulation.py)."""
+
+import h5py
+import numpy as np
+import pytest
+import warp as wp
+
+from helpers import make_model
+from warpcapsule import critical, health, output, simulation, stepper
+
+
+def monitor_for(**keys):
+    m = make_model(**{"capsule.grid": [16, 8], **keys})
+    return m, health.HealthMonitor(m)
+
+
+def check(m, mon, x):
+    mon.check(None, wp.array(x, dtype=m.types.vec3, device=m.device))
+
+
+def test_healthy_shape_passes():
+    m, mon = monitor_for()
+    h = mon.measure(wp.array(m.host["X"], dtype=m.types.vec3))
+    assert h["nonfinite"][0] == 0 and h["min_area"][0] == pytest.approx(1.0) and h["sawtooth"][0] < 1e-14
+    assert h["min_cos"][0] > 0.9 and h["aspect_growth"][0] == pytest.approx(1.0)
+    check(m, mon, m.host["X"])  # no exception
+
+
+def test_nan_fires():
+    m, mon = monitor_for()
+    x = m.host["X"].copy()
+    x[10, 1] = np.nan
+    with pytest.raises(health.StopRun, match="non-finite"):
+        check(m, mon, x)
+
+
+def test_node_pushed_through_its_neighbour_fires():
+    m, mon = monitor_for()
+    x = m.host["X"].copy()
+    i, j = m.mesh.rings[0][3, 5], m.mesh.rings[0][3, 6]
+    x[i] = x[j] + 0.5 * (x[j] - x[i])  # pushed past its neighbour along the ring: triangles flip
+    with pytest.raises(health.StopRun, match="folded or collapsed"):
+        check(m, mon, x)
+
+
+@pytest.mark.parametrize("kind", ["radial", "tangential", "axial"])
+def test_sawtooth_fires_in_any_direction(kind):
+    m, mon = monitor_for()
+    x = m.host["X"].copy()
+    ring = m.mesh.rings[0][3]
+    phi = np.arctan2(x[ring, 1], x[ring, 0])
+    d = {"radial": np.stack([np.cos(phi), np.sin(phi), 0 * phi], 1),
+         "tangential": np.stack([-np.sin(phi), np.cos(phi), 0 * phi], 1),
+         "axial": np.stack([0 * phi, 0 * phi, 1 + 0 * phi], 1)}[kind]
+    x[ring] += 0.1 * d * ((-1.0) ** np.arange(len(ring)))[:, None]
+    h = mon.measure(wp.array(x, dtype=m.types.vec3))
+    from warpcapsule import diagnostics
+
+    np.testing.assert_allclose(h["sawtooth"][0], diagnostics.sawtooth(x, m.mesh.rings[0], m.mesh.meridians[0]),
+                               rtol=1e-10)
+    with pytest.raises(health.StopRun, match="sawtooth|no longer resolves"):
+        check(m, mon, x)
+
+
+def test_smooth_ellipse_is_not_a_sawtooth():
+    from warpcapsule import diagnostics
+
+    phi = 2 * np.pi * np.arange(16) / 16
+    for D in (0.0, 0.3, 0.5):
+        L, B = 1 + D, 1 - D
+        p = np.stack([L * np.cos(phi), B * np.sin(phi), 0 * phi], 1)
+        assert diagnostics.loop_sawtooth(p) < 0.02
+
+
+def test_volume_drift_fires():
+    m, mon = monitor_for()
+    with pytest.raises(health.StopRun, match="volume drifted"):
+        check(m, mon, 1.01 * m.host["X"])
+
+
+def test_lost_resolution_fires():
+    m, mon = monitor_for(**{"checks.volume": 0.5})
+    x = m.host["X"].copy()
+    i = m.mesh.rings[0][3, 0]
+    x[i] *= 2.0  # a spike: its triangles tilt 76 degrees from the node normals (not folded)
+    with pytest.raises(health.StopRun, match="no longer resolves"):
+        check(m, mon, x)
+
+
+@pytest.mark.parametrize("factor, ok", [(0.8, True), (1.0, True), (1.5, False)])
+def test_explicit_limit_estimate(tmp_path, factor, ok):
+    """Fixed RK2 steps at factor x the estimated limit (16x8, G = 0.0025): stable below, folds above;
+    a stopped run keeps its frames and says why in the file."""
+    lim = stepper.explicit_dt_limit(16, 8, 0.0025, "energy", "rk2")
+    m = make_model(**{"capsule.grid": [16, 8], "membrane.G": 0.0025, "time.integrator": "rk2",
+                      "time.dt": factor * lim, "time.t_end": 150 * factor * lim, "output.every": 5})
+    p = tmp_path / "run.h5"
+    r = simulation.Simulation(m, path=p).run()
+    assert r.ok == ok, r.reason
+    run = output.read_run(p)
+    if not ok:
+        assert run.status == "stopped" and "folded" in run.attrs["reason"]
+        assert len(run.t) >= 1 and np.isfinite(run.frame("x")).all()
+
+
+def test_auto_dt_stiff_case_within_tolerance(tmp_path):
+    """G = 0.0025 with dt = "auto": no blow-up, and D_xy within the tolerance of a run with a small
+    fixed step (measured error 4.5e-10 at tol 1e-5); the dt history is in the file."""
+    G, T = 0.0025, 0.5
+    ref = make_model(**{"capsule.grid": [16, 8], "membrane.G": G, "time.integrator": "rk4",
+                        "time.dt": 0.25 * stepper.explicit_dt_limit(16, 8, G, "energy", "rk4"), "time.t_end": T,
+                        "output.every": 10 ** 6})
+    s_ref = simulation.Simulation(ref)
+    s_ref.run()
+    tol = 1e-5
+    m = make_model(**{"capsule.grid": [16, 8], "membrane.G": G, "time.tol": tol, "time.t_end": T,
+                      "output.every": 50})
+    p = tmp_path / "auto.h5"
+    s = simulation.Simulation(m, path=p)
+    r = s.run()
+    assert r.ok
+    assert abs(s.series("D_xy")[-1] - s_ref.series("D_xy")[-1]) < tol
+    with h5py.File(p, "r") as f:
+        dts = f["diagnostics/dt"][...]
+    assert len(dts) == r.steps and abs(dts.sum() - T) < 1e-12
+    assert dts.max() <= 0.9 * stepper.explicit_dt_limit(16, 8, G, "energy", "rk23") * (1 + 1e-12)
+
+
+def test_auto_dt_error_control_binds():
+    """With a loose cap (dt_max = 0.5, G = 1) the step follows the tolerance: smaller tol, more steps,
+    and the D_xy error stays below tol (measured 3e-5 at tol 1e-3, 3e-7 at 1e-5)."""
+    base = {"capsule.grid": [8, 4], "membrane.G": 1.0, "time.t_end": 1.0, "time.dt_max": 0.5, "output.every": 10 ** 6}
+    ref = make_model(**{**base, "time.integrator": "rk4", "time.dt": 0.002})
+    sr = simulation.Simulation(ref)
+    sr.run()
+    steps = []
+    for tol in (1e-3, 1e-5):
+        s = simulation.Simulation(make_model(**{**base, "time.tol": tol}))
+        r = s.run()
+        steps.append(r.steps)
+        assert abs(s.series("D_xy")[-1] - sr.series("D_xy")[-1]) < tol
+    assert steps[1] > 2 * steps[0]
+
+
+def test_steady_state_detector():
+    t = np.linspace(0, 10, 201)
+    D = 0.3 * (1 - np.exp(-t))
+    th = np.full_like(t, 0.2)
+    assert health.steady_state(t, D, th, 2.0, 1e-3) == "steady"
+    assert health.steady_state(t, 0.05 * t, th, 2.0, 1e-3) == "elongating"
+    assert health.steady_state(t, 0.3 + 0.01 * np.sin(2 * np.pi * t), th, 2.0, 1e-3) == "periodic"
+    assert health.steady_state(t, 0.3 - 0.01 * t, th, 2.0, 1e-3) == "unsettled"
+    assert health.steady_state(t, D, 0.2 + 0.02 * t, 2.0, 1e-3, 0.02) == "unsettled"  # still turning
+
+
+def test_stop_when_steady_ends_early():
+    m = make_model(**{"capsule.grid": [16, 8], "membrane.G": 0.05, "time.t_end": 20.0,
+                      "checks.stop_when_steady": True, "output.every": 5})
+    s = simulation.Simulation(m)
+    r = s.run()
+    assert r.ok and r.outcome[0] in ("steady", "periodic") and r.t < 20.0
+
+
+def test_critical_G_bisection_logic(monkeypatch):
+    def fake(scene, G, t_max, device="cpu", precision="fp64"):
+        return critical.Probe(G, G < 0.37, "steady" if G < 0.37 else "elongating", t_max, 0.5, 0.0)
+
+    monkeypatch.setattr(critical, "probe", fake)
+    from warpcapsule import scene as sc
+
+    probes, (lo, hi) = critical.bracket(sc.default(), 0.1, 1.0, iterations=6, log=lambda *_: None)
+    assert lo < 0.37 <= hi and hi - lo < 0.9 / 2**6 + 1e-12
+    with pytest.raises(ValueError, match="low end"):
+        critical.bracket(sc.default(), 0.5, 1.0, log=lambda *_: None)

@@ -1,0 +1,243 @@
+"""Error against run time: a convergence and cost study of a scene (`warpcapsule convergence`).
+
+A study reruns a scene over a ladder of grids, over time steps (fixed dt) or tolerances (dt =
+"auto"), over integrators and precisions. Each run gives chosen outputs:
+  D_xy@T     D_xy at kt = T (linear interpolation between frames)
+  D_inf      mean of D_xy over the last unit of kt (a steady value)
+  theta_inf  mean of theta / pi over the last unit of kt
+  volume     largest |V/V0 - 1| over the run
+  Sxy        Sigma_xy / Sigma^S at the end (turns the stresslet on)
+and its wall time, steps, seconds per step and device. The reference of an output is the Richardson
+extrapolation of its three finest-grid values (each at the study's finest time resolution), with the
+observed order p from those three: f_inf = f3 + (f3 - f2) / ((h2/h3)^p - 1), h = 1/N. The error of
+every run is |f - f_inf|; the estimated error of the finest grid is |f3 - f_inf|. The time ladder
+gives the temporal order the same way. The cheapest run (wall time) reaching each accuracy level is
+the recommendation.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import platform
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import model as mdl
+from . import simulation as sim
+from . import stepper as stp
+
+
+def richardson(values, hs):
+    """(limit, observed order) from the last three values at mesh sizes hs (decreasing).
+
+    Non-monotone or non-converging data give (nan, nan)."""
+    f1, f2, f3 = (float(v) for v in values[-3:])
+    h1, h2, h3 = (float(h) for h in hs[-3:])
+    d1, d2 = f1 - f2, f2 - f3
+    if d2 == 0.0:
+        return f3, float("inf")
+    if d1 == 0.0 or d1 * d2 < 0:
+        return float("nan"), float("nan")
+    r = d1 / d2
+
+    def g(p):
+        return (h1**p - h2**p) / (h2**p - h3**p) - r
+
+    lo, hi = 0.05, 12.0
+    if g(lo) * g(hi) > 0:
+        return float("nan"), float("nan")
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if g(lo) * g(mid) <= 0:
+            hi = mid
+        else:
+            lo = mid
+    p = 0.5 * (lo + hi)
+    return f3 - d2 / ((h2 / h3) ** p - 1.0), p
+
+
+EXACT = {"volume": 0.0}  # outputs whose exact value is known: the volume is conserved
+
+
+def output_value(name: str, s) -> float:
+    t = s.series("t")
+    if name.startswith("D_xy@"):
+        T = float(name.split("@", 1)[1])
+        return float(np.interp(T, t, s.series("D_xy")))
+    if name == "D_inf":
+        return float(s.series("D_xy")[t >= t[-1] - 1.0].mean())
+    if name == "theta_inf":
+        return float((s.series("theta")[t >= t[-1] - 1.0] / math.pi).mean())
+    if name == "volume":
+        return float(np.abs(s.series("volume") - 1.0).max())
+    if name == "Sxy":
+        return float(s.last_frame["Sxy"][0])
+    raise ValueError(f"--outputs {name!r}: allowed D_xy@T, D_inf, theta_inf, volume, Sxy")
+
+
+@dataclass
+class Run:
+    grid: tuple
+    dt: object
+    integrator: str
+    precision: str
+    device: str
+    outputs: dict
+    wall: float
+    steps: int
+    status: str
+    errors: dict = field(default_factory=dict)
+
+    @property
+    def label(self):
+        return f"{self.grid[0]}x{self.grid[1]} dt={self.dt} {self.integrator} {self.precision}"
+
+
+def run_one(scene, grid, dt, integrator, precision, device, outputs, tol=None) -> Run:
+    over = {"capsule.grid": list(grid), "time.integrator": integrator, "output.frames": False}
+    if dt == "auto":
+        over.update({"time.dt": "auto", "time.integrator": integrator if stp.INTEGRATORS[integrator].adaptive else "rk23"})
+        if tol is not None:
+            over["time.tol"] = tol
+    else:
+        over["time.dt"] = float(dt)
+    if "Sxy" in outputs:
+        over["output.stresslet"] = True
+    s2 = scene.replace(**over)
+    m = mdl.Model.from_scene(s2, device=device, precision=precision)
+    s = sim.Simulation(m)
+    r = s.run()
+    vals = {o: (output_value(o, s) if len(s.series("t")) else float("nan")) for o in outputs}
+    label_dt = dt if dt != "auto" else f"auto(tol={tol if tol is not None else s2.time.tol:g})"
+    return Run(tuple(grid), label_dt, s2.time.integrator, precision, device, vals, r.wall_time, r.steps, r.status)
+
+
+def study(scene, grids, dts, integrators=("rk2",), precisions=("fp64",), outputs=("D_inf",), device="cpu",
+          tols=None, log=print):
+    """Run the ladders; returns (runs, references, orders) with errors filled in.
+
+    grids: list of (N, M), coarse to fine; dts: time steps (coarse to fine) or ["auto"] with tols.
+    The space ladder uses the finest time resolution and the first integrator and precision."""
+    runs = []
+    finest_dt = dts[-1]
+    finest_tol = tols[-1] if tols else None
+    space = []
+    for g in grids:
+        r = run_one(scene, g, finest_dt, integrators[0], precisions[0], device, outputs, finest_tol)
+        runs.append(r)
+        space.append(r)
+        log(f"{r.label}: " + ", ".join(f"{k}={v:.6g}" for k, v in r.outputs.items()) + f" ({r.wall:.1f} s)")
+    refs, orders = {}, {}
+    hs = [1.0 / g[0] for g in grids]
+    for o in outputs:
+        vals = [r.outputs[o] for r in space]
+        if o in EXACT:
+            refs[o], orders[(o, "space")] = EXACT[o], float("nan")
+        elif len(vals) >= 3:
+            refs[o], orders[(o, "space")] = richardson(vals, hs)
+        else:
+            refs[o], orders[(o, "space")] = vals[-1], float("nan")
+    # the time ladder on the finest grid of the space ladder, other integrators and precisions there too
+    g = grids[-1]
+    time_runs = []
+    steps_list = list(dts) if dts != ["auto"] else ["auto"] * len(tols)
+    for integ in integrators:
+        for prec in precisions:
+            series = []
+            for k, dt in enumerate(steps_list):
+                tol = tols[k] if dt == "auto" else None
+                if integ == integrators[0] and prec == precisions[0] and dt == finest_dt and tol == finest_tol:
+                    r = space[-1]
+                else:
+                    r = run_one(scene, g, dt, integ, prec, device, outputs, tol)
+                    runs.append(r)
+                    log(f"{r.label}: " + ", ".join(f"{kk}={v:.6g}" for kk, v in r.outputs.items()) + f" ({r.wall:.1f} s)")
+                series.append(r)
+            time_runs.append((integ, prec, series))
+            if dts != ["auto"] and len(series) >= 3:
+                for o in outputs:
+                    _, orders[(o, f"time {integ} {prec}")] = richardson([r.outputs[o] for r in series], list(dts))
+    for r in runs:
+        r.errors = {o: abs(r.outputs[o] - refs[o]) if np.isfinite(refs[o]) else float("nan") for o in outputs}
+    return runs, refs, orders
+
+
+def pareto(runs, output):
+    """Runs on the error-against-wall-time front (no run both cheaper and more accurate)."""
+    pts = sorted(runs, key=lambda r: r.wall)
+    front, best = [], math.inf
+    for r in pts:
+        e = r.errors[output]
+        if e < best:
+            front.append(r)
+            best = e
+    return front
+
+
+def recommend(runs, refs, output, levels=(0.01, 0.001)):
+    out = []
+    for lev in levels:
+        target = lev * abs(refs[output])
+        ok = [r for r in runs if r.errors[output] <= target]
+        if ok:
+            r = min(ok, key=lambda r: r.wall)
+            out.append(f"for {100 * lev:g} % in {output}: {r.grid[0]}x{r.grid[1]}, dt = {r.dt}, {r.integrator}, "
+                       f"{r.precision}: {r.wall:.1f} s on {r.device}")
+        else:
+            out.append(f"for {100 * lev:g} % in {output}: no run of this study reaches it")
+    return out
+
+
+def write(out: Path, scene_name, runs, refs, orders, outputs, device):
+    out.mkdir(parents=True, exist_ok=True)
+    host = platform.processor() or platform.machine()
+    with open(out / "convergence.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["grid", "dt", "integrator", "precision", "device", "status", "wall_s", "steps", "s_per_step"]
+                   + [f"{o}" for o in outputs] + [f"err_{o}" for o in outputs])
+        for r in runs:
+            w.writerow([f"{r.grid[0]}x{r.grid[1]}", r.dt, r.integrator, r.precision, r.device, r.status, f"{r.wall:.4g}",
+                        r.steps, f"{r.wall / max(r.steps, 1):.4g}"] + [f"{r.outputs[o]:.10g}" for o in outputs]
+                       + [f"{r.errors[o]:.3g}" for o in outputs])
+    md = [f"# Convergence and cost: {scene_name}", "", f"device {device} (host {host})", "",
+          "| grid | dt | integrator | precision | wall s | steps | ms/step | " + " | ".join(
+              f"{o} | error" for o in outputs) + " |",
+          "| --- | --- | --- | --- | --- | --- | --- | " + " | ".join("--- | ---" for _ in outputs) + " |"]
+    for r in runs:
+        md.append(f"| {r.grid[0]}x{r.grid[1]} | {r.dt} | {r.integrator} | {r.precision} | {r.wall:.2f} | {r.steps} | "
+                  f"{1e3 * r.wall / max(r.steps, 1):.2f} | " + " | ".join(
+                      f"{r.outputs[o]:.6g} | {r.errors[o]:.2e}" for o in outputs) + " |")
+    md += ["", "| output | Richardson reference | observed orders |", "| --- | --- | --- |"]
+    for o in outputs:
+        ords = ", ".join(f"{k[1]}: {v:.2f}" for k, v in orders.items() if k[0] == o)
+        md.append(f"| {o} | {refs[o]:.8g} | {ords} |")
+    md.append("")
+    for o in outputs:
+        md += ["- " + line for line in recommend(runs, refs, o)]
+    (out / "convergence.md").write_text("\n".join(md) + "\n")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(outputs), figsize=(5.5 * len(outputs), 4.5), squeeze=False)
+    for ax, o in zip(axes[0], outputs):
+        for r in runs:
+            e = max(r.errors[o], 1e-17)
+            ax.loglog(r.wall, e, "o", ms=4, color="C0" if r.precision == "fp64" else "C3")
+            ax.annotate(f"{r.grid[0]}x{r.grid[1]} {r.dt} {r.integrator}", (r.wall, e), fontsize=5)
+        fr = pareto(runs, o)
+        ax.loglog([r.wall for r in fr], [max(r.errors[o], 1e-17) for r in fr], "k-", lw=1, label="cheapest front")
+        for lev in (0.01, 0.001):
+            ax.axhline(lev * abs(refs[o]), color="gray", ls=":", lw=0.8)
+        ax.set_xlabel(f"wall time s ({device})")
+        ax.set_ylabel(f"|{o} - reference|")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "convergence.png", dpi=130)
+    plt.close(fig)
+    return [out / "convergence.csv", out / "convergence.md", out / "convergence.png"]

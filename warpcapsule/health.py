@@ -1,0 +1,158 @@
+"""Run health: fatal-condition detectors (every `checks.every` steps) and the steady-state detector.
+
+Detectors (device reductions in kernels/health.py; thresholds in the scene's [checks] section):
+  non-finite node positions;
+  an inverted, folded or collapsed element: a triangle whose area falls below checks.min_area of its
+    unstressed area, or whose normal makes more than checks.normal_angle degrees with its nodes'
+    normals (90 degrees or more: folded through its neighbours);
+  loss of resolution: the same angle test (large angles between neighbouring normals mean the grid
+    no longer resolves the curvature), and an element aspect ratio grown checks.aspect_growth-fold;
+  grid-scale (sawtooth) oscillation: the Nyquist component of the nodes along any xi-line or great
+    circle of eta-lines above checks.sawtooth of its size;
+  volume drift beyond checks.volume.
+Each raises `StopRun` naming the condition; the run keeps every good frame and says what to change.
+
+Steady state (frames): the means of D_xy and theta over the last two checks.steady_window of kt
+agree within checks.steady_tol (theta: checks.steady_theta radians; on coarse grids both jitter as
+the nodes tank-tread past the tips); "elongating": the mean of D_xy still grows by more than
+checks.steady_tol from window to window.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import warp as wp
+
+from .kernels import advect
+from .kernels import health as hk
+
+
+class StopRun(Exception):
+    def __init__(self, reason: str, advice: str = "", condition: str = ""):
+        super().__init__(reason)
+        self.reason = reason
+        self.advice = advice
+        self.condition = condition
+
+
+def loops(mesh):
+    """CSR of the loops the sawtooth detector sums over: rings, and great circles of opposite
+    meridians (even N), each of even length; with the capsule of each."""
+    lists, caps = [], []
+    for c, g in enumerate(mesh.grids):
+        for r in mesh.rings[c]:
+            if len(r) % 2 == 0:
+                lists.append(r)
+                caps.append(c)
+        mer = mesh.meridians[c]
+        N = mer.shape[0]
+        if N % 2 == 0:
+            for j in range(N // 2):
+                lists.append(np.concatenate([mer[j], mer[j + N // 2][-2:0:-1]]))
+                caps.append(c)
+    start = np.zeros(len(lists) + 1, np.int64)
+    start[1:] = np.cumsum([len(v) for v in lists])
+    return start, np.concatenate(lists) if lists else np.zeros(0, np.int64), np.array(caps, np.int64)
+
+
+class HealthMonitor:
+    def __init__(self, model, velocity=None):
+        self.model = model
+        self.cfg = model.scene.checks
+        mesh = model.mesh
+        X = mesh.X
+        tris = mesh.triangles
+        e1, e2 = X[tris[:, 1]] - X[tris[:, 0]], X[tris[:, 2]] - X[tris[:, 0]]
+        S0 = 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
+        emax = np.max([np.sum(e1 * e1, 1), np.sum((e2 - e1) ** 2, 1), np.sum(e2 * e2, 1)], axis=0)
+        T = model.types
+        d = model.device
+        s = model.scalar
+        ints = lambda a: wp.array(np.ascontiguousarray(a, dtype=np.int32), dtype=wp.int32, device=d)  # noqa: E731
+        self.k = hk.build(s)
+        self.k_adv = advect.build(s)
+        ls, ln, lc = loops(mesh)
+        self.arr = dict(S0=wp.array(S0, dtype=s, device=d), aspect0=wp.array(emax / S0, dtype=s, device=d),
+                        loop_start=ints(ls), loop_nodes=ints(ln), loop_capsule=ints(lc),
+                        n_node=wp.zeros(model.n_nodes, dtype=T.vec3, device=d),
+                        nonfinite=wp.zeros(mesh.n_capsules, dtype=wp.int32, device=d),
+                        hf=wp.zeros((mesh.n_capsules, 3), dtype=s, device=d),
+                        nyq=wp.zeros(mesh.n_capsules, dtype=s, device=d),
+                        vol=wp.zeros(mesh.n_capsules, dtype=s, device=d))
+        a, b, c = X[tris[:, 0]], X[tris[:, 1]], X[tris[:, 2]]
+        self.V0 = np.bincount(model.host["tri_capsule"], mesh.tri_weight * np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0,
+                              mesh.n_capsules)
+        self.last = {}
+
+    def measure(self, x) -> dict:
+        A, m = self.arr, self.model.arrays
+        hk.launch_health(self.k, x, m["tris"], m["tri_capsule"], A["S0"], A["aspect0"], m["node_tri_start"],
+                         m["node_tri"], A["loop_start"], A["loop_nodes"], A["loop_capsule"], A["n_node"],
+                         A["nonfinite"], A["hf"], A["nyq"])
+        A["vol"].zero_()
+        wp.launch(self.k_adv.capsule_volume, dim=m["tris"].shape[0], device=x.device,
+                  inputs=[x, m["tris"], m["tri_weight"], m["tri_capsule"]], outputs=[A["vol"]])
+        hf = A["hf"].numpy().astype(np.float64)
+        out = dict(nonfinite=A["nonfinite"].numpy(), min_area=hf[:, 0], min_cos=hf[:, 1], aspect_growth=hf[:, 2],
+                   sawtooth=A["nyq"].numpy().astype(np.float64),
+                   volume=A["vol"].numpy().astype(np.float64) / self.V0)
+        self.last = out
+        return out
+
+    def check(self, sim, x):
+        """Raise StopRun on the first fatal condition (in order of severity)."""
+        h = self.measure(x)
+        cfg = self.cfg
+        cap = lambda i: f" (capsule {i})" if self.model.mesh.n_capsules > 1 else ""  # noqa: E731
+        if np.any(h["nonfinite"] > 0):
+            i = int(np.argmax(h["nonfinite"] > 0))
+            raise StopRun(f"non-finite node positions{cap(i)}", 'use a smaller time.dt, or dt = "auto"', "nonfinite")
+        if np.any(h["min_cos"] < 0.0) or np.any(h["min_area"] < cfg.min_area):
+            i = int(np.argmin(np.minimum(h["min_cos"], h["min_area"])))
+            raise StopRun(f"an element folded or collapsed{cap(i)} (area ratio {h['min_area'][i]:.3g}, "
+                          f"normal cosine {h['min_cos'][i]:.3g})",
+                          "use a smaller time.dt, a finer capsule.grid, or numerics.smoothing = true", "fold")
+        lim = math.cos(math.radians(cfg.normal_angle))
+        if np.any(h["min_cos"] < lim) or np.any(h["aspect_growth"] > cfg.aspect_growth):
+            i = int(np.argmin(h["min_cos"]))
+            ang = math.degrees(math.acos(max(-1.0, min(1.0, h["min_cos"][i]))))
+            raise StopRun(f"the grid no longer resolves the shape{cap(i)} (normals {ang:.0f} degrees apart, "
+                          f"aspect ratio grown {h['aspect_growth'][i]:.3g}-fold)", "use a finer capsule.grid",
+                          "resolution")
+        if np.any(h["sawtooth"] > cfg.sawtooth):
+            i = int(np.argmax(h["sawtooth"]))
+            raise StopRun(f"grid-scale (sawtooth) oscillation {h['sawtooth'][i]:.3g} above {cfg.sawtooth:g} of the "
+                          f"capsule size{cap(i)}", 'use membrane.forces = "energy", a smaller time.dt, or '
+                          "numerics.smoothing = true", "sawtooth")
+        dv = np.abs(h["volume"] - 1.0)
+        if np.any(dv > cfg.volume):
+            i = int(np.argmax(dv))
+            raise StopRun(f"volume drifted by {100 * dv[i]:.3g} % (limit {100 * cfg.volume:g} %){cap(i)}",
+                          'use membrane.forces = "energy" (volume constraint) or a finer grid', "volume")
+        return h
+
+
+def steady_state(t, D, theta, window: float, tol: float, tol_theta: float = 0.02) -> str:
+    """Classify one capsule's frame history by the means of D_xy and theta over the last two windows:
+    'steady' when they agree within tol (theta within tol_theta radians) and D_xy varies by less than
+    5 tol in the last window; 'periodic' when the means agree but D_xy oscillates more (coarse grids,
+    swinging spheroids); 'elongating' when the mean of D_xy grows by more than tol from one window
+    to the next and D_xy rose through the last window; else 'unsettled'."""
+    t = np.asarray(t)
+    if len(t) < 5 or t[-1] - t[0] < 2 * window:
+        return "unsettled"
+    last = t >= t[-1] - window
+    prev = (t >= t[-1] - 2 * window) & ~last
+    if prev.sum() < 2 or last.sum() < 2:
+        return "unsettled"
+    D = np.asarray(D)
+    th = np.asarray(theta)
+    dD = D[last].mean() - D[prev].mean()
+    dth = th[last].mean() - th[prev].mean()
+    if abs(dD) < tol and abs(dth) < tol_theta:
+        return "steady" if np.ptp(D[last]) < 5 * tol else "periodic"
+    if dD > tol and D[last][-1] > D[last][0]:
+        return "elongating"
+    return "unsettled"
