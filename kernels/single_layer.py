@@ -189,50 +189,63 @@ def build(scalar):
         far[m] = acc
 
     @wp.kernel(module="unique")
-    def near_correction(
+    def near_entries(
         x: wp.array(dtype=vec3),
         tris: wp.array2d(dtype=int),
         tri_weight: wp.array(dtype=scalar),
         tri_S: wp.array(dtype=scalar),
         corner: wp.array(dtype=vec3),
         tri_q: wp.array(dtype=vec3),
-        near_start: wp.array(dtype=int),
+        near_target: wp.array(dtype=int),
         near: wp.array(dtype=int),
         gl_s: wp.array(dtype=scalar),
         gl_w: wp.array(dtype=scalar),
         sub_l: wp.array(dtype=vec3),
+        contrib: wp.array(dtype=vec3),
+    ):
+        """One thread per (target, near triangle) entry: the better rule minus the regular one."""
+        k = wp.tid()
+        x0 = x[near_target[k]]
+        code = near[k]
+        t = code // 4
+        c = code - 4 * t
+        xa = x[tris[t, 0]]
+        xb = x[tris[t, 1]]
+        xc = x[tris[t, 2]]
+        acc = -regular(x0, xa, xb, xc, tri_q, t)
+        if c < 3:
+            c1 = (c + 1) % 3
+            c2 = (c + 2) % 3
+            acc += polar(x0, x[tris[t, c1]], x[tris[t, c2]], corner[3 * t + c], corner[3 * t + c1],
+                         corner[3 * t + c2], gl_s, gl_w) * tri_weight[t]
+        else:
+            nsub = sub_l.shape[0]
+            fa = corner[3 * t + 0]
+            fb = corner[3 * t + 1]
+            fc = corner[3 * t + 2]
+            s = vec3(zero, zero, zero)
+            for p in range(nsub):
+                l = sub_l[p]
+                s += stokeslet(xa * l[0] + xb * l[1] + xc * l[2] - x0, fa * l[0] + fb * l[1] + fc * l[2])
+            acc += s * (tri_weight[t] * tri_S[t] / scalar(nsub))
+        contrib[k] = acc
+
+    @wp.kernel(module="unique")
+    def near_assemble(
+        x: wp.array(dtype=vec3),
+        near_start: wp.array(dtype=int),
+        contrib: wp.array(dtype=vec3),
         far: wp.array(dtype=vec3),
         grad_u: mat33,
         coef: scalar,
         u: wp.array(dtype=vec3),
     ):
+        """u = u_inf + coef (far field + the target's near corrections, summed in a fixed order)."""
         m = wp.tid()
-        x0 = x[m]
         acc = far[m]
-        nsub = sub_l.shape[0]
         for k in range(near_start[m], near_start[m + 1]):
-            code = near[k]
-            t = code // 4
-            c = code - 4 * t
-            xa = x[tris[t, 0]]
-            xb = x[tris[t, 1]]
-            xc = x[tris[t, 2]]
-            acc -= regular(x0, xa, xb, xc, tri_q, t)
-            if c < 3:
-                c1 = (c + 1) % 3
-                c2 = (c + 2) % 3
-                acc += polar(x0, x[tris[t, c1]], x[tris[t, c2]], corner[3 * t + c], corner[3 * t + c1],
-                             corner[3 * t + c2], gl_s, gl_w) * tri_weight[t]
-            else:
-                fa = corner[3 * t + 0]
-                fb = corner[3 * t + 1]
-                fc = corner[3 * t + 2]
-                s = vec3(zero, zero, zero)
-                for p in range(nsub):
-                    l = sub_l[p]
-                    s += stokeslet(xa * l[0] + xb * l[1] + xc * l[2] - x0, fa * l[0] + fb * l[1] + fc * l[2])
-                acc += s * (tri_weight[t] * tri_S[t] / scalar(nsub))
-        u[m] = grad_u * x0 + acc * coef
+            acc += contrib[k]
+        u[m] = grad_u * x[m] + acc * coef
 
     @wp.kernel(module="unique")
     def near_correction_seed(
@@ -302,7 +315,19 @@ def build(scalar):
                 acc += g * (tri_S[to] * third)
         u[m] = grad_u * x0 + acc * coef
 
-    @wp.kernel(module="unique")
+    @wp.func
+    def stokeslet_far(r: vec3, f: vec3):
+        """G(r).f for the far field: 1/|r| from an fp32 reciprocal square root (fast-math module) and,
+        in fp64, two Newton steps y <- y (3 - d2 y^2) / 2, which give full double accuracy without the
+        fp64 divide and square root."""
+        d2 = wp.dot(r, r)
+        y = scalar(wp.float32(1.0) / wp.sqrt(wp.float32(d2)))
+        if wp.static(scalar == wp.float64):
+            y = y * (scalar(1.5) - half * d2 * y * y)
+            y = y * (scalar(1.5) - half * d2 * y * y)
+        return (f + r * (wp.dot(r, f) * y * y)) * y
+
+    @wp.kernel(module="unique", module_options={"fast_math": True})
     def all_pairs_tiled(
         targets: wp.array(dtype=vec3),
         n_targets: int,
@@ -322,12 +347,16 @@ def build(scalar):
         n_tiles = src_x.shape[0] // TILE
         k0 = sp * tiles_per_split
         k1 = wp.min(k0 + tiles_per_split, n_tiles)
+        acc2 = vec3(zero, zero, zero)
         for k in range(k0, k1):
             tx = wp.tile_load(src_x, shape=TILE, offset=k * TILE)
             tq = wp.tile_load(src_q, shape=TILE, offset=k * TILE)
-            for j in range(TILE):
-                acc += stokeslet(tx[j] - x0, tq[j])
-        partial[sp, m] = acc
+            for j in range(0, TILE, 4):
+                acc += stokeslet_far(tx[j] - x0, tq[j])
+                acc2 += stokeslet_far(tx[j + 1] - x0, tq[j + 1])
+                acc += stokeslet_far(tx[j + 2] - x0, tq[j + 2])
+                acc2 += stokeslet_far(tx[j + 3] - x0, tq[j + 3])
+        partial[sp, m] = acc + acc2
 
     @wp.kernel(module="unique")
     def reduce_partial(partial: wp.array2d(dtype=vec3), far: wp.array(dtype=vec3)):
@@ -353,7 +382,8 @@ def build(scalar):
         triangle_sources_seed=triangle_sources_seed,
         edge_sources=edge_sources,
         all_pairs=all_pairs,
-        near_correction=near_correction,
+        near_entries=near_entries,
+        near_assemble=near_assemble,
         near_correction_seed=near_correction_seed,
         polar=polar,
         regular=regular,
@@ -421,11 +451,14 @@ def launch_pad_sources(k, src_x, src_q, n_src):
         wp.launch(k.pad_sources, dim=n_pad, device=src_x.device, inputs=[src_x, src_q, n_src])
 
 
-def launch_near_correction(k, x, tris, tri_weight, tri_S, corner, tri_q, near_start, near, gl_s, gl_w, sub_l,
-                           far, grad_u, coef, u):
-    wp.launch(k.near_correction, dim=x.shape[0], device=x.device,
-              inputs=[x, tris, tri_weight, tri_S, corner, tri_q, near_start, near, gl_s, gl_w, sub_l, far,
-                      grad_u, coef], outputs=[u])
+def launch_near_correction(k, x, tris, tri_weight, tri_S, corner, tri_q, near_start, near_target, near, gl_s, gl_w,
+                           sub_l, contrib, far, grad_u, coef, u):
+    if near.shape[0] > 0:
+        wp.launch(k.near_entries, dim=near.shape[0], device=x.device,
+                  inputs=[x, tris, tri_weight, tri_S, corner, tri_q, near_target, near, gl_s, gl_w, sub_l],
+                  outputs=[contrib])
+    wp.launch(k.near_assemble, dim=x.shape[0], device=x.device, inputs=[x, near_start, contrib, far, grad_u, coef],
+              outputs=[u])
 
 
 def launch_near_correction_seed(k, x, tris, tri_S, tri_q, elem_tri_start, elem_f, elem_area, node_elem_start,

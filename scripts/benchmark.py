@@ -35,6 +35,8 @@ from warpcapsule import simulation as sim
 from warpcapsule.kernels import common, single_layer
 
 FLOPS_PER_PAIR = 25
+KEOPS = {}
+TORCH_MAX_PAIRS = 5e9  # the plain PyTorch version takes 10 s per call beyond this
 
 
 def timed(fn, sync, reps=None, min_time=0.3):
@@ -78,6 +80,18 @@ def torch_all_pairs(tgt, src, q, chunk_bytes=2 << 30):
     return out
 
 
+def keops_all_pairs(tgt, src, q):
+    from pykeops.torch import LazyTensor
+
+    x_i = LazyTensor(tgt[:, None, :])
+    y_j = LazyTensor(src[None, :, :])
+    q_j = LazyTensor(q[None, :, :])
+    r = y_j - x_i
+    inv = (r**2).sum(-1).rsqrt()
+    rq = (r * q_j).sum(-1)
+    return (q_j * inv + r * (rq * inv**3)).sum(dim=1)
+
+
 def numpy_all_pairs(tgt, src, q, chunk=64):
     out = np.zeros_like(tgt)
     for i in range(0, len(tgt), chunk):
@@ -115,7 +129,7 @@ def part_a(device, cases, precisions, peaks, rows, use_torch):
                 kind = "warp"
             t_w = timed(fn, sync)
             u_w = far.numpy().astype(np.float64)
-            if dev.is_cuda and use_torch:
+            if dev.is_cuda and use_torch and n * ns <= TORCH_MAX_PAIRS:
                 import torch
 
                 tdt = torch.float64 if prec == "fp64" else torch.float32
@@ -135,6 +149,17 @@ def part_a(device, cases, precisions, peaks, rows, use_torch):
             else:
                 t_o, u_o, other = float("nan"), None, "-"
             err = float(np.abs(u_w - u_o).max() / np.abs(u_o).max()) if u_o is not None else float("nan")
+            keops_ms, keops_err = float("nan"), float("nan")
+            if dev.is_cuda and use_torch and n * ns <= TORCH_MAX_PAIRS and KEOPS.get("ok", True):
+                try:
+                    res = {}
+                    t_k = timed(lambda: res.__setitem__("u", keops_all_pairs(tt, ts, tq)), torch.cuda.synchronize)
+                    keops_ms = t_k * 1e3
+                    keops_err = float(np.abs(u_w - res["u"].cpu().numpy()).max() / np.abs(u_w).max())
+                except Exception as e:  # pykeops absent or failing to build: say why, once
+                    KEOPS["ok"] = False
+                    KEOPS["why"] = f"{type(e).__name__}: {str(e).splitlines()[0][:200] if str(e) else ''}"
+                    print(f"pykeops not available: {KEOPS['why']}", flush=True)
             pairs = n * ns
             rate = pairs / t_w
             peak = peaks.get(prec)
@@ -142,18 +167,19 @@ def part_a(device, cases, precisions, peaks, rows, use_torch):
             rows.append(dict(part="A", case=label, precision=prec, targets=n, sources=ns, kind=kind,
                              ms=t_w * 1e3, pairs_per_s=rate, other=other, other_ms=t_o * 1e3,
                              other_pairs_per_s=pairs / t_o if np.isfinite(t_o) else float("nan"),
-                             ratio=t_o / t_w if np.isfinite(t_o) else float("nan"), rel_diff=err, peak_fraction=frac))
+                             ratio=t_o / t_w if np.isfinite(t_o) else float("nan"), rel_diff=err, peak_fraction=frac,
+                             keops_ms=keops_ms, keops_ratio=keops_ms / (t_w * 1e3), keops_diff=keops_err))
             r = rows[-1]
             print(f"A {label:18s} {prec} n={n:7d} ns={ns:7d} {kind:18s} {r['ms']:9.3f} ms {rate:.3g} pairs/s "
                   f"({100 * frac:.1f} % of peak) | {other} {r['other_ms']:9.3f} ms ratio {r['ratio']:.1f} diff {err:.1e}",
                   flush=True)
 
 
-def part_b(device, grids, precisions, rows, steps=30):
+def part_b(device, grids, precisions, rows, steps=30, graphs=None):
     dev = wp.get_device(device)
     for N, M in grids:
         for prec in precisions:
-            for graph in ((False, True) if dev.is_cuda else (False,)):
+            for graph in (graphs if graphs is not None else ((False, True) if dev.is_cuda else (False,))):
                 scene = sc.from_dict({"capsule": {"grid": [N, M]}, "membrane": {"G": 0.05},
                                       "time": {"integrator": "rk2", "dt": 1e-5, "t_end": 1.0},
                                       "numerics": {"cuda_graph": graph}, "output": {"frames": False}})
@@ -176,13 +202,17 @@ def write(out: Path, rows, device, peaks):
           f"Peaks used for the fraction: fp32 {peaks.get('fp32')} TFLOP/s, fp64 {peaks.get('fp64')} TFLOP/s; "
           f"{FLOPS_PER_PAIR} flops per pair.", "",
           "## A. Single-layer all-pairs sum", "",
-          "| case | precision | targets | sources | kernel | ms | pairs/s | % of peak | compared | ms | pairs/s | speed-up | max rel. diff |",
-          "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+          "| case | precision | targets | sources | kernel | ms | pairs/s | % of peak | compared | ms | pairs/s | speed-up | "
+          "max rel. diff | pykeops ms | pykeops / warp |",
+          "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:
         if r["part"] == "A":
             md.append(f"| {r['case']} | {r['precision']} | {r['targets']} | {r['sources']} | {r['kind']} | {r['ms']:.3f} | "
                       f"{r['pairs_per_s']:.3g} | {100 * r['peak_fraction']:.1f} | {r['other']} | {r['other_ms']:.3f} | "
-                      f"{r['other_pairs_per_s']:.3g} | {r['ratio']:.1f} | {r['rel_diff']:.1e} |")
+                      f"{r['other_pairs_per_s']:.3g} | {r['ratio']:.1f} | {r['rel_diff']:.1e} | {r['keops_ms']:.3f} | "
+                      f"{r['keops_ratio']:.2f} |")
+    if KEOPS.get("why"):
+        md += ["", f"pykeops: not run ({KEOPS['why']})"]
     md += ["", "## B. Whole RK2 time steps", "", "| grid | nodes | precision | CUDA graph | ms/step | steps/s |",
            "| --- | --- | --- | --- | --- | --- |"]
     for r in rows:
@@ -206,6 +236,7 @@ def main(argv=None):
     ap.add_argument("--peak-fp64", type=float, default=None, help="TFLOP/s (H100 SXM: 34)")
     ap.add_argument("--no-torch", action="store_true")
     ap.add_argument("--parts", default="A,B")
+    ap.add_argument("--graph-only", action="store_true", help="part B: CUDA-graph steps only")
     a = ap.parse_args(argv)
     wp.init()
     peaks = {k: v for k, v in (("fp32", a.peak_fp32), ("fp64", a.peak_fp64)) if v}
@@ -220,7 +251,7 @@ def main(argv=None):
     if "A" in a.parts:
         part_a(a.device, cases, ("fp64", "fp32"), peaks, rows, not a.no_torch)
     if "B" in a.parts:
-        part_b(a.device, grids_b, ("fp64", "fp32"), rows)
+        part_b(a.device, grids_b, ("fp64", "fp32"), rows, graphs=(True,) if a.graph_only else None)
     write(Path(a.out), rows, a.device, peaks)
 
 

@@ -220,6 +220,7 @@ class Model:
         ref, det0 = triangle_reference(X, mesh.triangles, mesh.tri_weight)
         ne_start, ne = node_elements(mesh.n_nodes, mesh.elements)
         near_start, near = mesh.near(scene.numerics.near_rings)
+        near_target = np.repeat(np.arange(mesh.n_nodes), np.diff(near_start))
         gl_s, gl_w = gauss_legendre(scene.numerics.polar_points)
         sub_l, _ = subdivision_barycentrics(scene.numerics.near_levels)
         # pole bookkeeping for the seed's extrapolated pole tensions
@@ -244,6 +245,7 @@ class Model:
             node_elem=ne,
             near_start=near_start,
             near=near,
+            near_target=near_target,
             gl_s=gl_s,
             gl_w=gl_w,
             sub_l=sub_l,
@@ -288,6 +290,7 @@ class Model:
             node_elem=ints(h["node_elem"]),
             near_start=ints(h["near_start"]),
             near=ints(h["near"]),
+            near_target=ints(h["near_target"]),
             gl_s=sc(h["gl_s"]),
             gl_w=sc(h["gl_w"]),
             sub_l=wp.array(h["sub_l"], dtype=T.vec3, device=d),
@@ -373,6 +376,7 @@ class Velocity:
             src_x=z(T.vec3, ns_alloc),
             src_q=z(T.vec3, ns_alloc),
             far=z(T.vec3, n),
+            near_contrib=z(T.vec3, max(1, model.host["near"].shape[0])),
         )
         b = self.buf
         if self.forces == "seed":
@@ -509,7 +513,7 @@ class Velocity:
         else:
             single_layer.launch_near_correction(
                 self.k_sl, x, A["tris"], A["tri_weight"], b["tri_S"], b["corner"], b["tri_q"], A["near_start"],
-                A["near"], A["gl_s"], A["gl_w"], A["sub_l"], b["far"], zero, one, u)
+                A["near_target"], A["near"], A["gl_s"], A["gl_w"], A["sub_l"], b["near_contrib"], b["far"], zero, one, u)
         return u.numpy().astype(np.float64)
 
     def _element_areas(self, x):
@@ -539,7 +543,8 @@ class Velocity:
         else:
             single_layer.launch_near_correction(
                 self.k_sl, x, A["tris"], A["tri_weight"], b["tri_S"], b["corner"], b["tri_q"], A["near_start"],
-                A["near"], A["gl_s"], A["gl_w"], A["sub_l"], b["far"], g, self.coef, u)
+                A["near_target"], A["near"], A["gl_s"], A["gl_w"], A["sub_l"], b["near_contrib"], b["far"], g, self.coef,
+                u)
         if self.volume_correction:
             advect.launch_volume_correction(self.k_adv, x, u, A["tris"], A["tri_weight"], A["node_tri_start"],
                                             A["node_tri"], A["node_capsule"], b["vol_g"], b["vol_sums"])
