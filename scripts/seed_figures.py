@@ -1,6 +1,6 @@
 """Reproduce the seed's Fig. 4 (D_xy against kt) and Fig. 6 (D_inf against G) for spherical capsules.
 
-Runs the paper's own scheme (forces = "seed", Euler, 16 x 8 as in the paper) for
+Runs the paper's own scheme (forces = "seed", Euler, 16 x 8 as in the paper, and 24x12, 32x16) for
 G = 0.0125, 0.025, 0.05, 0.1, 0.2, 1, records where its grid-scale (sawtooth) oscillation starts
 (the indicator of warpcapsule.diagnostics.sawtooth passing 1e-3 of the capsule size) and stops a run
 once it passes 5e-2; and the same G with the stable energy-consistent scheme on finer grids. Writes
@@ -75,7 +75,7 @@ def stable_dt(G, grid, forces, integrator="rk2"):
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--out", default="docs/figures/seed")
-    p.add_argument("--seed-grid", default="16x8")
+    p.add_argument("--seed-grids", default="16x8,24x12,32x16", help="grids for the seed's scheme (16x8 is the paper's)")
     p.add_argument("--energy-grids", default="16x8,32x16")
     p.add_argument("--t-end", type=float, default=4.0)
     p.add_argument("--device", default="cpu")
@@ -94,11 +94,12 @@ def main(argv=None):
     cases = []
     t0 = time.perf_counter()
     for G in Gs:
-        g = grid_of(a.seed_grid)
-        dt = min(0.005, stable_dt(G, g, "seed", "euler")) if G >= 0.05 else 0.002
-        cases.append(run_case(G, g, "seed", dt, t_end, "euler", a.device))
-        print(f"seed   G={G:<7} {g}: {cases[-1]['status']:9s} onset {cases[-1]['onset']} plateau {plateau(cases[-1])[0]:.4f}"
-              f" ({cases[-1]['wall']:.1f} s)", flush=True)
+        for sg in a.seed_grids.split(","):
+            g = grid_of(sg)
+            dt = min(0.005 if G >= 0.05 else 0.002, stable_dt(G, g, "seed", "euler"))
+            cases.append(run_case(G, g, "seed", dt, t_end, "euler", a.device))
+            print(f"seed   G={G:<7} {g}: {cases[-1]['status']:9s} onset {cases[-1]['onset']} plateau "
+                  f"{plateau(cases[-1])[0]:.4f} ({cases[-1]['wall']:.1f} s)", flush=True)
         for eg in a.energy_grids.split(","):
             g = grid_of(eg)
             dt = min(0.01, stable_dt(G, g, "energy"))
@@ -134,6 +135,8 @@ def write_outputs(cases, out: Path):
     colors = dict(zip(Gs, plt.cm.viridis(np.linspace(0, 0.9, len(Gs)))))
     fig, ax = plt.subplots(1, 2, figsize=(12, 4.5))
     for c in cases:
+        if c["forces"] == "seed" and c["grid"][0] != 16:
+            continue  # the figure shows the paper's 16x8 for the seed scheme; the table has every grid
         ls = "-" if c["forces"] == "seed" else ("--" if c["grid"][0] <= 16 else "-.")
         lab = f"G={c['G']:g} {c['forces']} {c['grid'][0]}x{c['grid'][1]}"
         ax[0].plot(c["t"], c["D"], ls, color=colors[c["G"]], lw=1.2, label=lab)

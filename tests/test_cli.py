@@ -36,3 +36,33 @@ def test_bad_input_exit_code_and_message(args, msg, capsys):
 def test_console_script_entry_point():
     r = subprocess.run([sys.executable, "-m", "warpcapsule.cli", "check"], capture_output=True, text=True)
     assert r.returncode == 0 and "[membrane]" in r.stdout
+
+
+@pytest.mark.parametrize("name", sorted(cli.bundled_scenes()))
+def test_every_bundled_scene_runs(name, tmp_path):
+    rc = cli.main(["run", name, "--set", "time.t_end=0.02", "--set", "capsule.grid=[8, 4]", "-q",
+                   "-o", str(tmp_path / "o.h5")])
+    assert rc == 0
+
+
+def test_stopped_run_exits_3_with_advice(capsys):
+    rc = cli.main(["run", "--set", "membrane.G=0.0025", "--set", "time.integrator=rk2", "--set", "time.dt=0.004",
+                   "--set", "time.t_end=0.2", "-q"])
+    assert rc == 3
+    err = capsys.readouterr().err
+    assert "stopped:" in err and "smaller time.dt" in err
+
+
+def test_report_writes_the_files_it_names(tmp_path, capsys):
+    out = tmp_path / "r.h5"
+    assert cli.main(["run", "--set", "time.t_end=0.3", "--set", "capsule.grid=[12, 6]", "--set", "output.every=5",
+                     "--set", "output.fields=true", "--set", "output.stresslet=true", "--set", "output.tank_treading=true",
+                     "-q", "-o", str(out)]) == 0
+    capsys.readouterr()
+    assert cli.main(["report", str(out), "--out", str(tmp_path / "rep")]) == 0
+    named = [line.split("wrote ", 1)[1] for line in capsys.readouterr().out.splitlines() if line.startswith("wrote ")]
+    assert {p.rsplit("/", 1)[-1] for p in named} == {"deformation.png", "trace.png", "rheology.png", "summary.md"}
+    for p in named:
+        assert (tmp_path / "rep" / p.rsplit("/", 1)[-1]).stat().st_size > 0
+    text = (tmp_path / "rep" / "summary.md").read_text()
+    assert "Sxy" in text and "T_prime" in text

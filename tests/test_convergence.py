@@ -63,7 +63,7 @@ def test_command_on_a_tiny_ladder(tmp_path, capsys):
     text = (out / "convergence.md").read_text()
     assert "time rk2 fp64" in text and "time euler fp64" in text
     rows = (out / "convergence.csv").read_text().strip().splitlines()
-    assert len(rows) == 1 + 3 + 2 + 3  # header, space ladder, rk2 time ladder (finest shared), euler ladder
+    assert len(rows) == 1 + 3 + 3 + 3  # header, space ladder (auto), rk2 and euler time ladders
 
 
 def test_bad_output_name(capsys):

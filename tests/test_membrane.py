@@ -186,3 +186,17 @@ def test_isotropic_tension_seed_scheme_converges():
     order = observed_order(e, [1 / g[0] for g in grids])
     assert e[-1] < 2e-2, e
     assert np.all(order > 1.0), (e, order)
+
+
+def test_seed_tractions_have_zero_net_force():
+    """sum_e S_e <Delta f>_e vanishes to round-off for any shape: each edge's two elements see
+    opposite conormals (n_edge is the mean of the two nodal normals)."""
+    m = make_model(**{"capsule.grid": [12, 6], "membrane.forces": "seed", "membrane.G": 0.2})
+    rng = np.random.default_rng(2)
+    x = m.host["X"] * 1.1 + 0.03 * rng.standard_normal(m.host["X"].shape)
+    vel = m.velocity()
+    vel.loads(wp.array(x, dtype=m.types.vec3))
+    f = vel.buf["elem_f"].numpy()
+    S = vel.buf["elem_area"].numpy()
+    total = (S[:, None] * f).sum(axis=0)
+    np.testing.assert_allclose(total, 0.0, atol=1e-13 * np.abs(S[:, None] * f).sum())

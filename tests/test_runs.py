@@ -117,3 +117,21 @@ def test_seed_scheme_with_smoothing_shrinks_rings_as_predicted():
                    "time.dt": 0.005, "time.t_end": 0.05, "numerics.smoothing": True, "numerics.smoothing_every": 5,
                    "output.every": 1})
     assert s2.series("volume")[-1] > V[-1]  # two applications instead of five
+
+
+def test_two_capsules_run_and_keep_their_volumes():
+    """Several capsules share one all-pairs sum; each keeps its own volume and the pair moves apart
+    in the shear (one above, one below the centre plane). No cross-capsule near-field correction is
+    applied: keep capsules a few element sizes apart."""
+    from warpcapsule import scene as sc
+    from warpcapsule import model as mdl
+
+    s = sc.load(text="[[capsule]]\ngrid = [8, 4]\ncenter = [0.0, 1.5, 0.0]\n[[capsule]]\ngrid = [8, 4]\n"
+                     "center = [0.0, -1.5, 0.0]\n[time]\ndt = 0.02\nintegrator = 'rk2'\nt_end = 0.4\n[output]\nevery = 5\n")
+    m = mdl.Model.from_scene(s)
+    sim_ = simulation.Simulation(m)
+    r = sim_.run()
+    assert r.ok
+    np.testing.assert_allclose(r.final["volume"], 1.0, atol=1e-12)
+    c = r.final["centroid"]
+    assert c[0, 0] > 0.5 and c[1, 0] < -0.5  # advected by u = (y, 0, 0)

@@ -72,3 +72,11 @@ def test_several_capsules():
     assert len(s.capsules) == 2 and tuple(s.capsules[1].center) == (2.0, 0.0, 0.0)
     with pytest.raises(sc.SceneError, match="membrane.forces"):
         sc.load(text="[[capsule]]\n[[capsule]]\n[membrane]\nforces = 'seed'\n")
+
+
+def test_readme_lists_every_scene_key():
+    """The README's key table is the schema's (regenerate with scene.schema_markdown())."""
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    assert sc.schema_markdown() in readme

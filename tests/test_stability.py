@@ -84,8 +84,14 @@ def test_seed_scheme_grows_grid_scale_modes():
     np.testing.assert_allclose(sp.max_real, 0.058, rtol=0.05)
 
 
+def test_energy_scheme_no_growing_mode_24x12():
+    m = make_model(**{"capsule.grid": [24, 12], "membrane.G": 1.0})
+    sp = stability.spectrum(m)
+    assert sp.n_unstable == 0 and sp.max_real < 0, sp.max_real  # measured -0.0139
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("grid", [[24, 12], [32, 16]])
+@pytest.mark.parametrize("grid", [[32, 16]])
 def test_energy_scheme_no_growing_mode_fine(grid):
     m = make_model(**{"capsule.grid": grid, "membrane.G": 1.0})
     sp = stability.spectrum(m)

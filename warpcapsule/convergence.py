@@ -120,14 +120,16 @@ def study(scene, grids, dts, integrators=("rk2",), precisions=("fp64",), outputs
           tols=None, log=print):
     """Run the ladders; returns (runs, references, orders) with errors filled in.
 
-    grids: list of (N, M), coarse to fine; dts: time steps (coarse to fine) or ["auto"] with tols.
-    The space ladder uses the finest time resolution and the first integrator and precision."""
+    grids: list of (N, M), coarse to fine; dts: fixed time steps (coarse to fine) or ["auto"] with
+    tols (loose to tight). The space ladder runs every grid with dt = "auto" at space_tol (each grid at
+    its own stable step, so the coarse grids stay cheap; its time error is checked by the time ladder),
+    the first integrator (rk23 for auto) and the first precision; the time ladder runs the finest grid
+    over dts (or tols) for every integrator and precision."""
     runs = []
-    finest_dt = dts[-1]
-    finest_tol = tols[-1] if tols else None
+    space_tol = min(tols) if tols else 1e-6
     space = []
     for g in grids:
-        r = run_one(scene, g, finest_dt, integrators[0], precisions[0], device, outputs, finest_tol)
+        r = run_one(scene, g, "auto", "rk23", precisions[0], device, outputs, space_tol)
         runs.append(r)
         space.append(r)
         log(f"{r.label}: " + ", ".join(f"{k}={v:.6g}" for k, v in r.outputs.items()) + f" ({r.wall:.1f} s)")
@@ -150,12 +152,9 @@ def study(scene, grids, dts, integrators=("rk2",), precisions=("fp64",), outputs
             series = []
             for k, dt in enumerate(steps_list):
                 tol = tols[k] if dt == "auto" else None
-                if integ == integrators[0] and prec == precisions[0] and dt == finest_dt and tol == finest_tol:
-                    r = space[-1]
-                else:
-                    r = run_one(scene, g, dt, integ, prec, device, outputs, tol)
-                    runs.append(r)
-                    log(f"{r.label}: " + ", ".join(f"{kk}={v:.6g}" for kk, v in r.outputs.items()) + f" ({r.wall:.1f} s)")
+                r = run_one(scene, g, dt, integ, prec, device, outputs, tol)
+                runs.append(r)
+                log(f"{r.label}: " + ", ".join(f"{kk}={v:.6g}" for kk, v in r.outputs.items()) + f" ({r.wall:.1f} s)")
                 series.append(r)
             time_runs.append((integ, prec, series))
             if dts != ["auto"] and len(series) >= 3:

@@ -106,7 +106,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "dt": Key("auto", (int, float, str), 'time step k dt, or "auto": adaptive (embedded error estimate, '
                   'capped at the explicit stability estimate)', check=_dt),
         "t_end": Key(2.0, NUM, "final time k t", check=_positive),
-        "integrator": Key("rk23", str, "explicit integrator", None),  # checked against the registry
+        "integrator": Key("rk23", str, "explicit integrator: euler, rk2, rk3, rk4, rk23 (adaptive)", None),  # registry
         "tol": Key(1e-5, NUM, 'dt = "auto": largest local error of a step in node position (units of a)',
                    check=_positive),
         "dt_max": Key(0.05, NUM, 'dt = "auto": largest step', check=_positive),

@@ -1,0 +1,33 @@
+"""Smoke tests: every script runs with its tiny option and writes what it says (the science runs
+behind these are the scripts' full options; their results are in docs/)."""
+
+import sys
+from pathlib import Path
+
+import pytest
+
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+sys.path.insert(0, str(SCRIPTS))
+
+
+@pytest.mark.parametrize("name, args, files", [
+    ("seed_figures", ["--quick", "--seed-grids", "8x4", "--energy-grids", "8x4"],
+     ["fig4.png", "fig6.png", "seed_table.md", "seed_table.csv", "runs.npz"]),
+    ("converged_dinf", ["--G", "0.1", "--grids", "8x4,12x6,16x8", "--t-end", "0.3"], ["dinf.md", "dinf.csv", "dinf.png"]),
+    ("rheology_sweep", ["--quick"], ["rheology.md", "rheology.csv", "rheology.png"]),
+    ("spheroids", ["--quick"], ["fig13.png", "fig14.png", "fig15.png", "fig16.png", "fig17.png", "spheroids.md"]),
+    ("stability_report", ["--quick"], ["stability_report.md", "stability_report.csv", "stability_report.png"]),
+    ("stability_table", ["--grids", "8x4", "--forces", "energy", "--out", "{out}/stability.md"], ["stability.md"]),
+    ("timing", ["--grids", "8x4", "--steps", "2", "--out", "{out}/timing.md"], ["timing.md"]),
+    ("benchmark", ["--small", "--parts", "B"], ["benchmark.md", "benchmark.csv"]),
+])
+def test_script_runs(name, args, files, tmp_path):
+    import importlib
+
+    mod = importlib.import_module(name)
+    argv = [a.replace("{out}", str(tmp_path)) for a in args]
+    if not any(a.startswith("--out") for a in argv):
+        argv += ["--out", str(tmp_path)]
+    mod.main(argv)
+    for f in files:
+        assert (tmp_path / f).exists(), f
