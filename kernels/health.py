@@ -9,10 +9,10 @@ copy of O(n_capsules) values:
                    of the aspect ratio |e|^2 / S against the unstressed triangle
   loop_nyquist     per capsule: the grid-scale ("sawtooth") content of the node positions along any
                    xi-line (ring) or great circle of two eta-lines: the square root of the fraction of
-                   the loop's position energy (about its centroid) in the highest discrete Fourier
-                   modes k in [ceil(3n/8), n - ceil(3n/8)]; a node-to-node pattern in the loop's own
-                   frame (radial, tangential, axial) lands at k = n/2 and n/2 +- 1, a smooth shape's
-                   content there is exponentially small (warpcapsule.diagnostics.sawtooth is its twin)
+                   the loop's position energy (about its centroid) in the discrete Fourier modes
+                   k = n/2 - 1, n/2, n/2 + 1: a node-to-node pattern in the loop's own frame (radial,
+                   tangential, axial) lands there; a smooth shape's content there is exponentially
+                   small (warpcapsule.diagnostics.sawtooth is its twin)
 """
 
 import functools
@@ -78,8 +78,9 @@ def build(scalar):
     @wp.kernel(module="unique")
     def loop_nyquist(x: wp.array(dtype=vec3), loop_start: wp.array(dtype=int), loop_nodes: wp.array(dtype=int),
                      loop_capsule: wp.array(dtype=int), out: wp.array(dtype=scalar)):
-        """sqrt of the fraction of a closed loop's (mean-free) position energy in its highest discrete
-        Fourier modes, k in [ceil(3n/8), n - ceil(3n/8)]; atomically maxed per capsule."""
+        """sqrt of the fraction of a closed loop's (mean-free) position energy in the discrete Fourier
+        modes k = n/2 - 1, n/2, n/2 + 1 (where node-to-node patterns in the loop's own frame land);
+        atomically maxed per capsule."""
         l = wp.tid()
         s0 = loop_start[l]
         n = loop_start[l + 1] - s0
@@ -92,9 +93,8 @@ def build(scalar):
             total += wp.length_sq(x[loop_nodes[s0 + j]] - cen)
         if total <= zero:
             return
-        khi = (3 * n + 7) // 8
         high = zero
-        for k in range(khi, n - khi + 1):
+        for k in range(n // 2 - 1, n - n // 2 + 2):
             re = vec3(zero, zero, zero)
             im = vec3(zero, zero, zero)
             for j in range(n):

@@ -33,7 +33,7 @@ def run(G, grid, t_end, device, dt_max=0.01):
                           "time": {"dt": dt, "t_end": t_end},
                           "output": {"every": max(1, int(round(0.05 / dt))), "frames": False}})
     m = mdl.Model.from_scene(scene, device=device)
-    s = sim.Simulation(m, frame_checks=[sim.sawtooth_limit(5e-2), sim.deformation_limit(0.95)])
+    s = sim.Simulation(m, frame_checks=[sim.deformation_limit(0.95)])
     r = s.run()
     t, D, th, V, saw = (s.series(k) for k in ("t", "D_xy", "theta", "volume", "sawtooth"))
     w = t >= t[-1] - 2.0

@@ -2,13 +2,15 @@
 
 Runs the paper's own scheme (forces = "seed", Euler, 16 x 8 as in the paper, and 24x12, 32x16) for
 G = 0.0125, 0.025, 0.05, 0.1, 0.2, 1, records where its grid-scale (sawtooth) oscillation starts
-(the indicator of warpcapsule.diagnostics.sawtooth passing 1e-3 of the capsule size) and stops a run
-once it passes 5e-2; and the same G with the stable energy-consistent scheme on finer grids. Writes
+(the indicator of warpcapsule.diagnostics.sawtooth passing 1e-3; the health checks stop a run once it
+passes checks.sawtooth = 5e-2); and the same G with the stable energy-consistent scheme on finer grids. Writes
   fig4.png, fig6.png, seed_table.md, seed_table.csv, runs.npz
 into --out (--replot rewrites them from runs.npz). D_inf of a seed run is its plateau: D_xy where it
-changes slowest (smallest |dD/dt| after kt = 0.5) before the sawtooth indicator passes 1e-2 (visibly
-spoiled); of an energy run the mean of D_xy over the last unit of kt (with the spread over that
-window). G = 1 elongates without end: its "D_inf" is the value at the end of the run.
+changes slowest (smallest |dD/dt| after kt = 0.5, before the run stops); of an energy run the mean of
+D_xy over the last unit of kt (with the spread over that window). The table also gives when the
+sawtooth indicator passes 1e-3 and 1e-2 of the capsule size (the seed's grows from the start: its
+linearised velocity has growing modes). G = 1 elongates until the grid fails: its "D_inf" is the
+plateau-like value before that.
 
     python scripts/seed_figures.py --out docs/figures/seed            # ~10 min on 2 CPU cores
     python scripts/seed_figures.py --quick --out /tmp/seed-quick        # seconds (smoke test)
@@ -43,7 +45,7 @@ def run_case(G, grid, forces, dt, t_end, integrator, device):
         "output": {"every": max(1, int(round(0.05 / dt))), "frames": False},
     })
     m = mdl.Model.from_scene(scene, device=device)
-    s = sim.Simulation(m, frame_checks=[sim.sawtooth_limit(5e-2), sim.deformation_limit(0.95)])
+    s = sim.Simulation(m, frame_checks=[sim.deformation_limit(0.95)])
     r = s.run()
     t, D, th, saw = s.series("t"), s.series("D_xy"), s.series("theta"), s.series("sawtooth")
     on = np.nonzero(saw > ONSET)[0]
@@ -55,10 +57,9 @@ def run_case(G, grid, forces, dt, t_end, integrator, device):
 def plateau(case):
     t, D = case["t"], case["D"]
     if case["forces"] == "seed":
-        bad = np.nonzero(case["saw"] > SPOILED)[0]
-        end = bad[0] if bad.size else len(t)
         rate = np.abs(np.gradient(D, t))
-        ok = np.nonzero((t > 0.5) & (np.arange(len(t)) < end))[0]
+        ok = np.nonzero(t > 0.5)[0]
+        end = len(t)
         if not ok.size:
             return float(D[max(end - 1, 0)]), float("nan")
         k = ok[np.argmin(rate[ok])]

@@ -45,7 +45,7 @@ def run(out: Path, G, theta0, grid, t_end, schedule=None, fields=False, every_kt
                                      "fields": fields}})
     path = out / f"{tag}G{G:g}_th{theta0 / np.pi:.2f}pi.h5"
     s = sim.Simulation(mdl.Model.from_scene(scene, device=device), path=path,
-                       frame_checks=[sim.sawtooth_limit(5e-2), sim.deformation_limit(0.95)])
+                       frame_checks=[sim.deformation_limit(0.95)])
     r = s.run()
     return dict(G=G, theta0=theta0, path=path, status=r.status, reason=r.reason, wall=r.wall_time, dt=dt,
                 t=s.series("t"), D=s.series("D_xy"), theta=s.series("theta"), grid=grid)

@@ -55,14 +55,17 @@ def test_small_G_follows_linear_theory_16x8(forces, tol):
 @pytest.mark.parametrize("grid", [[24, 12], [32, 16]])
 def test_small_G_linear_theory_fine_grids(grid):
     """Issue 3: within 2 % of the linear theory for kt <= 3, and smooth (steady) to kt = 10."""
-    s, _ = run(**{"capsule.grid": grid, "membrane.G": 0.0125, "time.dt": 0.005, "time.t_end": 10.0,
-                  "output.every": 10})
+    s, _ = run(**{"capsule.grid": grid, "membrane.G": 0.0125, "time.t_end": 10.0, "time.dt": "auto",
+                  "output.every": 20})
     t, D = s.series("t"), s.series("D_xy")
     Dt = theory.D_theory(t, 0.0125)
     sel = (t > 0) & (t <= 3)
     assert np.abs(D[sel] / Dt[sel] - 1).max() < 0.02
     late = t > 5
     assert D[late].max() - D[late].min() < 0.002
+    # the roughness near the poles (no bending stiffness, compressive tensions) saturates well below the
+    # 5e-2 stop: measured at most 1.34e-2 on 32x16 (7.6e-3 at kt = 10)
+    assert s.series("sawtooth").max() < 2e-2
 
 
 @pytest.mark.parametrize("name", list(stepper.INTEGRATORS))

@@ -127,6 +127,14 @@ def cmd_critical(args) -> int:
 def cmd_convergence(args) -> int:
     from . import convergence as cv
 
+    if args.reanalyse:
+        runs, refs, orders, outputs = cv.load(args.reanalyse)
+        for p in cv.write(Path(args.reanalyse), str(args.reanalyse), runs, refs, orders, outputs, runs[0].device):
+            print(f"wrote {p}")
+        for o in outputs:
+            for line in cv.recommend(runs, refs, o):
+                print(line)
+        return 0
     scene, path = load_scene(args)
     grids = [tuple(int(v) for v in g.split("x")) for g in args.grids.split(",")]
     if args.tols:
@@ -198,6 +206,7 @@ def main(argv=None) -> int:
     q.add_argument("--precisions", default="fp64")
     q.add_argument("--outputs", default="D_inf", help="D_xy@T, D_inf, theta_inf, volume, Sxy (comma-separated)")
     q.add_argument("--out", default="convergence", help="folder for convergence.{csv,md,png}")
+    q.add_argument("--reanalyse", default=None, metavar="FOLDER", help="re-analyse a finished study's convergence.csv")
     q.set_defaults(func=cmd_convergence)
 
     args = p.parse_args(argv)

@@ -2,7 +2,7 @@
 
 A study reruns a scene over a ladder of grids, over time steps (fixed dt) or tolerances (dt =
 "auto"), over integrators and precisions. Each run gives chosen outputs:
-  D_xy@T     D_xy at kt = T (linear interpolation between frames)
+  D_xy@T     D_xy at kt = T (cubic interpolation between frames)
   D_inf      mean of D_xy over the last unit of kt (a steady value)
   theta_inf  mean of theta / pi over the last unit of kt
   volume     largest |V/V0 - 1| over the run
@@ -61,13 +61,20 @@ def richardson(values, hs):
 
 
 EXACT = {"volume": 0.0}  # outputs whose exact value is known: the volume is conserved
+# (when the three finest grid values are not monotone, the reference is the finest value)
 
 
 def output_value(name: str, s) -> float:
     t = s.series("t")
     if name.startswith("D_xy@"):
+        # cubic through the frames (linear interpolation would add (frame spacing)^2 D''/8, which
+        # swamps the time-step error being measured)
+        from scipy.interpolate import CubicSpline
+
         T = float(name.split("@", 1)[1])
-        return float(np.interp(T, t, s.series("D_xy")))
+        if T > t[-1] + 1e-12:
+            return float("nan")
+        return float(CubicSpline(t, s.series("D_xy"))(T))
     if name == "D_inf":
         return float(s.series("D_xy")[t >= t[-1] - 1.0].mean())
     if name == "theta_inf":
@@ -133,17 +140,39 @@ def study(scene, grids, dts, integrators=("rk2",), precisions=("fp64",), outputs
         runs.append(r)
         space.append(r)
         log(f"{r.label}: " + ", ".join(f"{k}={v:.6g}" for k, v in r.outputs.items()) + f" ({r.wall:.1f} s)")
+    time_runs = _time_ladders(scene, grids, dts, tols, integrators, precisions, outputs, device, runs, log)
+    refs, orders = analyse(space, time_runs, outputs, dts, log)
+    for r in runs:
+        r.errors = {o: abs(r.outputs[o] - refs[o]) if np.isfinite(refs[o]) else float("nan") for o in outputs}
+    return runs, refs, orders
+
+
+def analyse(space, time_runs, outputs, dts, log=print):
+    """References (Richardson over the space ladder) and observed orders (space, and time per ladder)."""
     refs, orders = {}, {}
-    hs = [1.0 / g[0] for g in grids]
+    hs = [1.0 / r.grid[0] for r in space]
     for o in outputs:
         vals = [r.outputs[o] for r in space]
         if o in EXACT:
             refs[o], orders[(o, "space")] = EXACT[o], float("nan")
         elif len(vals) >= 3:
             refs[o], orders[(o, "space")] = richardson(vals, hs)
+            if not np.isfinite(refs[o]):
+                # not monotone: the finest value is the reference, its last change the error scale
+                refs[o] = vals[-1]
+                log(f"{o}: the grid ladder is not monotone ({', '.join(f'{v:.6g}' for v in vals[-3:])}); the "
+                    f"reference is the finest grid's value, known to about {abs(vals[-1] - vals[-2]):.2g}")
         else:
             refs[o], orders[(o, "space")] = vals[-1], float("nan")
-    # the time ladder on the finest grid of the space ladder, other integrators and precisions there too
+    for integ, prec, series in time_runs:
+        if dts != ["auto"] and len(series) >= 3:
+            for o in outputs:
+                _, orders[(o, f"time {integ} {prec}")] = richardson([r.outputs[o] for r in series], list(dts))
+    return refs, orders
+
+
+def _time_ladders(scene, grids, dts, tols, integrators, precisions, outputs, device, runs, log):
+    """The time ladder on the finest grid of the space ladder, for every integrator and precision."""
     g = grids[-1]
     time_runs = []
     steps_list = list(dts) if dts != ["auto"] else ["auto"] * len(tols)
@@ -157,12 +186,41 @@ def study(scene, grids, dts, integrators=("rk2",), precisions=("fp64",), outputs
                 log(f"{r.label}: " + ", ".join(f"{kk}={v:.6g}" for kk, v in r.outputs.items()) + f" ({r.wall:.1f} s)")
                 series.append(r)
             time_runs.append((integ, prec, series))
-            if dts != ["auto"] and len(series) >= 3:
-                for o in outputs:
-                    _, orders[(o, f"time {integ} {prec}")] = richardson([r.outputs[o] for r in series], list(dts))
+    return time_runs
+
+
+def load(folder):
+    """Runs of a finished study from its convergence.csv, re-analysed with the current rules:
+    (runs, references, orders, outputs)."""
+    rows = list(csv.DictReader(open(Path(folder) / "convergence.csv")))
+    outputs = [k for k in rows[0] if k not in ("grid", "dt", "integrator", "precision", "device", "status", "wall_s",
+                                              "steps", "s_per_step") and not k.startswith("err_")]
+    runs = []
+    for r in rows:
+        N, M = (int(v) for v in r["grid"].split("x"))
+        runs.append(Run((N, M), r["dt"], r["integrator"], r["precision"], r["device"],
+                        {o: float(r[o]) for o in outputs}, float(r["wall_s"]), int(r["steps"]), r["status"]))
+    space = [r for r in runs if str(r.dt).startswith("auto")]
+    if not space:  # an older study: the space ladder at its finest fixed dt
+        first = (runs[0].integrator, runs[0].precision)
+        by_grid = {}
+        for r in runs:
+            if (r.integrator, r.precision) == first:
+                best = by_grid.get(r.grid)
+                if best is None or float(r.dt) < float(best.dt):
+                    by_grid[r.grid] = r
+        space = [by_grid[g] for g in sorted(by_grid)]
+    finest = max(r.grid[0] for r in runs)
+    time_runs = {}
+    for r in runs:
+        if r.grid[0] == finest and not str(r.dt).startswith("auto"):
+            time_runs.setdefault((r.integrator, r.precision), []).append(r)
+    dts = sorted({float(r.dt) for rs in time_runs.values() for r in rs}, reverse=True) or ["auto"]
+    tl = [(i, p, sorted(rs, key=lambda r: -float(r.dt))) for (i, p), rs in time_runs.items()]
+    refs, orders = analyse(space, tl, outputs, dts, log=lambda *_: None)
     for r in runs:
         r.errors = {o: abs(r.outputs[o] - refs[o]) if np.isfinite(refs[o]) else float("nan") for o in outputs}
-    return runs, refs, orders
+    return runs, refs, orders, outputs
 
 
 def pareto(runs, output):
@@ -179,6 +237,9 @@ def pareto(runs, output):
 
 def recommend(runs, refs, output, levels=(0.01, 0.001)):
     out = []
+    if refs[output] == 0.0:  # an exact zero (the volume drift): relative levels do not apply
+        worst = max(r.errors[output] for r in runs)
+        return [f"{output}: every run within {worst:.2g} of the exact 0"]
     for lev in levels:
         target = lev * abs(refs[output])
         ok = [r for r in runs if r.errors[output] <= target]

@@ -124,7 +124,7 @@ def centroids(x: np.ndarray, tris, weight, tri_start):
 
 def loop_sawtooth(p: np.ndarray) -> float:
     """Grid-scale content of a closed loop of points (n, 3): sqrt of the fraction of its position
-    energy about the centroid in the discrete Fourier modes k in [ceil(3n/8), n - ceil(3n/8)].
+    energy about the centroid in the discrete Fourier modes k = n/2 - 1, n/2, n/2 + 1.
     A node-to-node pattern of amplitude a on a loop of radius R gives about a / (R sqrt 2) whatever
     its direction (radial, tangential, axial: it lands at k = n/2 and n/2 +- 1); a smooth loop gives
     the exponentially small content of its shape there."""
@@ -134,8 +134,7 @@ def loop_sawtooth(p: np.ndarray) -> float:
     if total == 0:
         return 0.0
     F = np.fft.fft(a, axis=0)
-    khi = (3 * n + 7) // 8
-    high = np.sum(np.abs(F[khi:n - khi + 1]) ** 2)
+    high = np.sum(np.abs(F[n // 2 - 1:n - n // 2 + 2]) ** 2)
     return float(np.sqrt(high / (n * total)))
 
 

@@ -58,19 +58,9 @@ class Finished(Exception):
     """Not a failure: the run may end early (e.g. every capsule steady and checks.stop_when_steady)."""
 
 
-def sawtooth_limit(limit: float = 0.05):
-    """A frame check: stop once the grid-scale oscillation exceeds `limit` of the capsule size."""
-
-    def check(sim, d):
-        worst = float(np.max(d["sawtooth"]))
-        if worst > limit:
-            raise StopRun(f"grid-scale (sawtooth) oscillation {worst:.3g} above {limit:g} of the capsule size",
-                          "use the energy-consistent forces, a smaller dt, or numerics.smoothing = true")
-
-    return check
-
-
 def deformation_limit(limit: float = 0.95):
+    """A frame check: stop once D_xy exceeds `limit` (an elongation no grid of this size follows)."""
+
     def check(sim, d):
         if float(np.max(d["D_xy"])) > limit:
             raise StopRun(f"D_xy {float(np.max(d['D_xy'])):.3f} above {limit:g}: the grid no longer resolves the shape",

@@ -3,8 +3,9 @@
 With the incident flow off, u(x) = Mobility(x) . Load(x); about the unstressed shape (zero load) the
 linearisation du = J dx has J = dU/dx, computed here by central finite differences of the velocity
 pipeline, one node coordinate at a time. Eigenvalues sigma of J (units k) scale as 1/G; sigma G is in
-units E h / (mu a). Physical modes decay (Re sigma < 0), the 6 rigid motions are neutral, and the
-slowest decaying modes approach the relaxation times of the small-deformation theory, tau = -1/(sigma G)
+units E h / (mu a). Physical modes decay (Re sigma < 0); the 6 rigid motions are neutral, and so is
+the volume where the volume constraint holds it (7 neutral modes for the default scheme); the l = 2
+shape modes approach the relaxation times of the small-deformation theory, tau = -1/(sigma G)
 (12.08 and 1.358 mu a / (E h) for the seed's law). A mode with Re sigma > 0 is a numerical instability
 that no time step cures.
 """
@@ -54,9 +55,11 @@ class Spectrum:
 def spectrum(model, tol: float = 1e-6, eps: float = 1e-6) -> Spectrum:
     """Eigen-analysis of the linearised velocity about the unstressed shape.
 
-    The 6 rigid motions are neutral (|sigma G| below tol relative to the largest |sigma G|); the rest
-    is reported. tau_slow/tau_next are -1 / Re(sigma G) of the slowest distinct decay rates.
-    """
+    Neutral modes (|sigma G| below tol relative to the largest |sigma G|: the rigid motions, and the
+    volume under the volume constraint) are counted in n_rigid; the rest is reported. tau_slow/tau_next
+    are -1 / Re(sigma G) of the slowest distinct decay rates (radial high-l modes of a membrane
+    without bending stiffness decay slowly, so these are not the l = 2 times; see
+    scripts/stability_table.py for those)."""
     G = model.scene.membrane.G
     J = linearised_velocity(model, eps=eps) * G
     ev = np.linalg.eigvals(J)
