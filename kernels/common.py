@@ -34,7 +34,7 @@ def types(scalar):
 @functools.cache
 def build(scalar):
     T = types(scalar)
-    vec2, vec3, vec4, mat33 = T.vec2, T.vec3, T.vec4, T.mat33
+    vec2, vec3, vec4 = T.vec2, T.vec3, T.vec4
     one = scalar(1.0)
     half = scalar(0.5)
     two = scalar(2.0)

@@ -198,7 +198,7 @@ def write(out: Path, rows, device, peaks):
     out.mkdir(parents=True, exist_ok=True)
     dev = wp.get_device(device)
     head = f"device {device}: {dev.name}; host {platform.processor() or platform.machine()}; warp {wp.config.version}"
-    md = [f"# Benchmark", "", head, "",
+    md = ["# Benchmark", "", head, "",
           f"Peaks used for the fraction: fp32 {peaks.get('fp32')} TFLOP/s, fp64 {peaks.get('fp64')} TFLOP/s; "
           f"{FLOPS_PER_PAIR} flops per pair.", "",
           "## A. Single-layer all-pairs sum", "",

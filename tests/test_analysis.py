@@ -10,7 +10,6 @@ energy scheme, max over the trace (16x8, 24x12, 32x16): |T1| 0.344, 0.125, 0.069
 import h5py
 import numpy as np
 import pytest
-import warp as wp
 
 from helpers import make_model
 from warpcapsule import analysis, simulation, stepper

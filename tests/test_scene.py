@@ -34,6 +34,7 @@ def test_defaults_round_trip():
         ("[mebrane]\nG = 1", "mebrane", "allowed sections are capsule"),
         ("[membrane]\nG = 'big'", "membrane.G", "type"),
         ("[numerics]\nnear_rings = 7", "numerics.near_rings", "0, 1, 2, 3"),
+        ("[capsule]\ngrid = [15, 8]", "capsule.grid", "N must be even"),
     ],
 )
 def test_bad_scene_names_field(text, field, allowed):

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-import warp as wp
 
 from helpers import make_model, velocity_at
 from warpcapsule import diagnostics, relaxation, shapes, simulation, stepper

@@ -141,7 +141,6 @@ class TriangleTensions:
         sel = self.node_of
         Tn = n_acc[sel] / a_acc[sel, None, None]
         stn = s_acc[sel] / a_acc[sel, None]
-        x = sim.state.x.numpy().astype(np.float64)
         return Tn, stn
 
 
@@ -219,8 +218,6 @@ class ParticleStress:
         self.k = membrane.build(m.scalar)
         vel = sim.velocity
         self.vel = vel
-        T = m.types
-        d = m.device
         if vel.forces == "energy":
             self.tri = TriangleTensions(sim)
             # the sources' capsule: that of the edge's first node

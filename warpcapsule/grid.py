@@ -331,7 +331,6 @@ def refinement(N: int, M: int):
     """
     if N % 2:
         raise ValueError("numerics.membrane_refine: needs an even N (the rule crosses the poles)")
-    g = build_grid(N, M)
     gf = build_grid(2 * N, 2 * M)
 
     def eta_node(i, j):

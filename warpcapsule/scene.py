@@ -331,6 +331,12 @@ def from_dict(d: dict, source: str = "") -> Scene:
         adaptive = [k for k, v in stepper.INTEGRATORS.items() if v.adaptive]
         raise SceneError(f'time.dt = "auto": needs an adaptive time.integrator ({", ".join(map(repr, adaptive))}), '
                          f"not {sc['time'].integrator!r}; or give time.dt a number")
+    if sc["membrane"].forces == "energy" and sc["numerics"].membrane_refine:
+        for i, c in enumerate(caps):
+            if c.grid[0] % 2:
+                tag = "capsule" if len(caps) == 1 else f"capsule[{i}]"
+                raise SceneError(f"{tag}.grid = {list(c.grid)!r}: N must be even with numerics.membrane_refine = 1 "
+                                 "(the refinement crosses the poles onto the opposite meridian); or set it to 0")
     if sc["membrane"].forces == "seed" and len(caps) > 1:
         raise SceneError('membrane.forces = "seed": one capsule only; use "energy" for several')
     return Scene(capsules=caps, source=source, **sc)

@@ -19,7 +19,6 @@ position is below time.tol, the next step is 0.9 (tol/err)^(1/3) times this one 
 
 from __future__ import annotations
 
-import math
 import time as _time
 from dataclasses import dataclass, field
 
