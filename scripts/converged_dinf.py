@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from warpcapsule import model as mdl
+from warpcapsule.convergence import richardson
 from warpcapsule import scene as sc
 from warpcapsule import simulation as sim
 from warpcapsule import stepper as stp
@@ -40,32 +41,6 @@ def run(G, grid, t_end, device, dt_max=0.01):
     return dict(G=G, grid=grid, dt=dt, status=r.status, reason=r.reason, wall=r.wall_time, steps=r.steps,
                 D=float(D[w].mean()), D_spread=float(D[w].max() - D[w].min()), theta=float(th[w].mean() / np.pi),
                 vol=float(V[-1] - 1.0), saw=float(saw.max()), t=t, Dt=D)
-
-
-def richardson(values, hs):
-    """Limit and observed order from the last three values (h ratio from hs)."""
-    if len(values) < 3:
-        return float("nan"), float("nan")
-    f1, f2, f3 = values[-3:]
-    h1, h2, h3 = hs[-3:]
-    d1, d2 = f1 - f2, f2 - f3
-    if d1 == 0 or d2 == 0 or d1 * d2 < 0:
-        return float("nan"), float("nan")
-    # solve (f1-f2)/(f2-f3) = (h1^p - h2^p)/(h2^p - h3^p) for p by bisection
-    lo, hi = 0.1, 8.0
-    target = d1 / d2
-    g = lambda p: (h1**p - h2**p) / (h2**p - h3**p) - target  # noqa: E731
-    if g(lo) * g(hi) > 0:
-        return float("nan"), float("nan")
-    for _ in range(100):
-        mid = 0.5 * (lo + hi)
-        if g(lo) * g(mid) <= 0:
-            hi = mid
-        else:
-            lo = mid
-    p = 0.5 * (lo + hi)
-    limit = f3 - d2 * h3**p / (h2**p - h3**p)
-    return float(limit), float(p)
 
 
 def main(argv=None):

@@ -21,25 +21,6 @@ from warpcapsule import stability, theory
 
 
 
-def l2_times(model, J):
-    X = model.host["X"]
-    n = X / np.linalg.norm(X, axis=1)[:, None]
-    B = []
-    for E in [np.array(e, float) for e in ([[0, 1, 0], [1, 0, 0], [0, 0, 0]], [[0, 0, 1], [0, 0, 0], [1, 0, 0]],
-                                           [[0, 0, 0], [0, 0, 1], [0, 1, 0]], np.diag([1, -1, 0]), np.diag([1, 1, -2]))]:
-        B.append((X @ E).ravel())
-        B.append((np.sum((X @ E) * X, 1)[:, None] * n).ravel())
-    Q, _ = np.linalg.qr(np.array(B).T)
-    w, V = np.linalg.eig(J)
-    out = []
-    for k in range(len(w)):
-        v = np.real(V[:, k])
-        v /= np.linalg.norm(v)
-        if np.linalg.norm(Q.T @ v) > 0.9 and w[k].real < 0:
-            out.append(-1.0 / w[k].real)
-    return np.sort(out)
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--grids", default="8x4,16x8,24x12")
@@ -62,7 +43,7 @@ def main(argv=None):
             scale = np.abs(ev).max()
             neutral = np.abs(ev) < 1e-6 * scale
             rest = ev[~neutral]
-            taus = l2_times(m, J)
+            taus = stability.l2_relaxation_times(m, J)
             slow = taus[taus > 5]
             fast = taus[taus <= 5]
             Jn = J / np.abs(J).max()

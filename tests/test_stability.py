@@ -13,29 +13,7 @@ from helpers import make_model
 from warpcapsule import stability
 
 
-def l2_relaxation_times(model, J):
-    """-1/Re(sigma G) of eigenmodes dominated by the l = 2 shape fields E.x and (x.E.x) x."""
-    X = model.host["X"]
-    n = X / np.linalg.norm(X, axis=1)[:, None]
-    basis = []
-    for i, j in ((0, 1), (0, 2), (1, 2)):
-        E = np.zeros((3, 3))
-        E[i, j] = E[j, i] = 1
-        basis.append(E)
-    basis += [np.diag([1.0, -1.0, 0.0]), np.diag([1.0, 1.0, -2.0])]
-    B = []
-    for E in basis:
-        B.append((X @ E).ravel())
-        B.append((np.sum((X @ E) * X, 1)[:, None] * n).ravel())
-    Q, _ = np.linalg.qr(np.array(B).T)
-    w, V = np.linalg.eig(J)
-    out = []
-    for k in range(len(w)):
-        v = np.real(V[:, k])
-        v /= np.linalg.norm(v)
-        if np.linalg.norm(Q.T @ v) > 0.9 and w[k].real < 0:
-            out.append(-1.0 / w[k].real)
-    return np.sort(out)
+l2_relaxation_times = stability.l2_relaxation_times
 
 
 @pytest.mark.parametrize("law", ["seed", "skalak", "neo-hookean"])

@@ -170,10 +170,21 @@ class Simulation:
         self.velocity.after_step(self.x_new)
         wp.copy(self.state.x, self.x_new)
 
+    def _smoothing_due(self) -> bool:
+        n = self.scene.numerics
+        return n.smoothing and (self.step_count + 1) % n.smoothing_every == 0
+
+    def _accept(self):
+        """x_new becomes the state: the volume restore, then the seed's smoothing when it is due."""
+        self.state.x, self.x_new = self.x_new, self.state.x
+        self.velocity.after_step(self.state.x)
+        if self._smoothing_due():
+            advect.launch_smooth_rings(self.k_adv, self.state.x, self.model.arrays["xi_p"],
+                                       self.model.arrays["xi_m"], self.x_new)
+            self.state.x, self.x_new = self.x_new, self.state.x
+
     def _advance(self, h: float):
-        sc = self.scene
-        smooth = sc.numerics.smoothing and (self.step_count + 1) % sc.numerics.smoothing_every == 0
-        if self._graphs is not None and not smooth:
+        if self._graphs is not None and not self._smoothing_due():
             key = (round(h, 15), self.model.shear_rate(self.t))
             g = self._graphs.get(key)
             if g is None and key in self._seen:
@@ -188,12 +199,7 @@ class Simulation:
                 self._step_in_place(h)
             return
         self.stepper.step(self.velocity, self.state.x, self.t, h, self.x_new)
-        self.state.x, self.x_new = self.x_new, self.state.x
-        self.velocity.after_step(self.state.x)
-        if sc.numerics.smoothing and (self.step_count + 1) % sc.numerics.smoothing_every == 0:
-            advect.launch_smooth_rings(self.k_adv, self.state.x, self.model.arrays["xi_p"],
-                                       self.model.arrays["xi_m"], self.x_new)
-            self.state.x, self.x_new = self.x_new, self.state.x
+        self._accept()
 
     def run(self, t_end: float | None = None) -> RunResult:
         sc = self.scene
@@ -284,12 +290,7 @@ class Simulation:
                 if not np.isfinite(e):
                     e = 1e6
                 if e <= 1.0:
-                    self.state.x, self.x_new = self.x_new, self.state.x
-                    self.velocity.after_step(self.state.x)
-                    if sc.numerics.smoothing and (self.step_count + 1) % sc.numerics.smoothing_every == 0:
-                        advect.launch_smooth_rings(self.k_adv, self.state.x, self.model.arrays["xi_p"],
-                                                   self.model.arrays["xi_m"], self.x_new)
-                        self.state.x, self.x_new = self.x_new, self.state.x
+                    self._accept()
                     self.dt_history.append(hh)
                     t_new = b if hh == b - self.t else self.t + hh
                     final = self._after(t_new) or final

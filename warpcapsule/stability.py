@@ -104,3 +104,29 @@ def stiffness(model, eps: float = 1e-6) -> np.ndarray:
             cols.append(vel.buf["F"].numpy().astype(np.float64).ravel())
         K[:, j] = -(cols[0] - cols[1]) / (2 * eps)
     return K
+
+
+def l2_relaxation_times(model, J: np.ndarray, overlap: float = 0.9) -> np.ndarray:
+    """-1/Re(sigma G) of the decaying eigenmodes of J dominated (projection norm above `overlap`)
+    by the l = 2 shape fields of the theory, E.x and (x.E.x) x for the five traceless symmetric E."""
+    X = model.host["X"]
+    n = X / np.linalg.norm(X, axis=1)[:, None]
+    basis = []
+    for i, j in ((0, 1), (0, 2), (1, 2)):
+        E = np.zeros((3, 3))
+        E[i, j] = E[j, i] = 1.0
+        basis.append(E)
+    basis += [np.diag([1.0, -1.0, 0.0]), np.diag([1.0, 1.0, -2.0])]
+    B = []
+    for E in basis:
+        B.append((X @ E).ravel())
+        B.append((np.sum((X @ E) * X, 1)[:, None] * n).ravel())
+    Q, _ = np.linalg.qr(np.array(B).T)
+    w, V = np.linalg.eig(J)
+    out = []
+    for k in range(len(w)):
+        v = np.real(V[:, k])
+        v /= np.linalg.norm(v)
+        if np.linalg.norm(Q.T @ v) > overlap and w[k].real < 0:
+            out.append(-1.0 / w[k].real)
+    return np.sort(out)
