@@ -40,6 +40,7 @@ import warp as wp
 
 from . import diagnostics as dg
 from .kernels import membrane
+from .reference import triangle_areas
 
 SIGMA_S = 10.0 / 3.0 * math.pi  # rigid-sphere stresslet Sigma^S_xy / (mu a^3 k)
 
@@ -124,8 +125,7 @@ class TriangleTensions:
         membrane.launch_triangle_tensions(self.k, xw, self.tris, self.tri_ref, self.tri_capsule, A["cap_law"],
                                           A["cap_p"], self.T, self.n, self.st)
         xf = xw.numpy().astype(np.float64)
-        tr = self.tris_host
-        S = self.weight * 0.5 * np.linalg.norm(np.cross(xf[tr[:, 1]] - xf[tr[:, 0]], xf[tr[:, 2]] - xf[tr[:, 0]]), axis=1)
+        S = self.weight * triangle_areas(xf, self.tris_host)
         return self.T.numpy().astype(np.float64), self.st.numpy().astype(np.float64), S, xf
 
     def nodal(self, sim):
@@ -248,7 +248,7 @@ class ParticleStress:
             np.add.at(SA, ecap, (ea[:, None, None]) * np.einsum("ei,ej->eij", ef, cen))
             Tn, _, _ = self.fields.node_tensions(sim.state.x)
             tris = m.mesh.triangles
-            St = m.mesh.tri_weight * 0.5 * np.linalg.norm(np.cross(x[tris[:, 1]] - x[tris[:, 0]], x[tris[:, 2]] - x[tris[:, 0]]), axis=1)
+            St = m.mesh.tri_weight * triangle_areas(x, tris)
             An = np.zeros(m.n_nodes)
             for k in range(3):
                 np.add.at(An, tris[:, k], St / 3.0)

@@ -138,16 +138,22 @@ def loop_sawtooth(p: np.ndarray) -> float:
     return float(np.sqrt(high / (n * total)))
 
 
-def sawtooth(x: np.ndarray, rings: np.ndarray, meridians: np.ndarray) -> float:
-    """Grid-scale (node-to-node) oscillation: the largest `loop_sawtooth` over the xi-lines (rings) and
-    the great circles made of two opposite eta-lines; loops with an odd node count are skipped.
-    NumPy twin of kernels/health.py: loop_nyquist (which does loops of any length)."""
-    loops = [r for r in rings]
+def capsule_loops(rings: np.ndarray, meridians: np.ndarray) -> list:
+    """The closed loops of one capsule's grid that the sawtooth measures run over: the xi-lines (rings)
+    and, for even N, the great circles made of two opposite eta-lines; loops with an odd node count
+    are left out (they have no node-to-node mode)."""
+    loops = list(rings)
     N = meridians.shape[0]
     if N % 2 == 0:
         for j in range(N // 2):
             loops.append(np.concatenate([meridians[j], meridians[j + N // 2][-2:0:-1]]))
-    return max((loop_sawtooth(x[lp]) for lp in loops if len(lp) % 2 == 0), default=0.0)
+    return [lp for lp in loops if len(lp) % 2 == 0]
+
+
+def sawtooth(x: np.ndarray, rings: np.ndarray, meridians: np.ndarray) -> float:
+    """Grid-scale (node-to-node) oscillation: the largest `loop_sawtooth` over `capsule_loops`.
+    NumPy twin of kernels/health.py: loop_nyquist."""
+    return max((loop_sawtooth(x[lp]) for lp in capsule_loops(rings, meridians)), default=0.0)
 
 
 class Diagnostics:

@@ -25,8 +25,10 @@ import math
 import numpy as np
 import warp as wp
 
+from . import diagnostics as dg
 from .kernels import advect
 from .kernels import health as hk
+from .reference import triangle_areas
 
 
 class StopRun(Exception):
@@ -38,34 +40,27 @@ class StopRun(Exception):
 
 
 def loops(mesh):
-    """CSR of the loops the sawtooth detector sums over: rings, and great circles of opposite
-    meridians (even N), each of even length; with the capsule of each."""
+    """CSR of the loops the sawtooth detector sums over (diagnostics.capsule_loops of every capsule),
+    with the capsule of each."""
     lists, caps = [], []
-    for c, g in enumerate(mesh.grids):
-        for r in mesh.rings[c]:
-            if len(r) % 2 == 0:
-                lists.append(r)
-                caps.append(c)
-        mer = mesh.meridians[c]
-        N = mer.shape[0]
-        if N % 2 == 0:
-            for j in range(N // 2):
-                lists.append(np.concatenate([mer[j], mer[j + N // 2][-2:0:-1]]))
-                caps.append(c)
+    for c in range(mesh.n_capsules):
+        lc = dg.capsule_loops(mesh.rings[c], mesh.meridians[c])
+        lists += lc
+        caps += [c] * len(lc)
     start = np.zeros(len(lists) + 1, np.int64)
     start[1:] = np.cumsum([len(v) for v in lists])
     return start, np.concatenate(lists) if lists else np.zeros(0, np.int64), np.array(caps, np.int64)
 
 
 class HealthMonitor:
-    def __init__(self, model, velocity=None):
+    def __init__(self, model):
         self.model = model
         self.cfg = model.scene.checks
         mesh = model.mesh
         X = mesh.X
         tris = mesh.triangles
         e1, e2 = X[tris[:, 1]] - X[tris[:, 0]], X[tris[:, 2]] - X[tris[:, 0]]
-        S0 = 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
+        S0 = triangle_areas(X, tris)
         emax = np.max([np.sum(e1 * e1, 1), np.sum((e2 - e1) ** 2, 1), np.sum(e2 * e2, 1)], axis=0)
         T = model.types
         d = model.device
@@ -81,9 +76,7 @@ class HealthMonitor:
                         hf=wp.zeros((mesh.n_capsules, 3), dtype=s, device=d),
                         nyq=wp.zeros(mesh.n_capsules, dtype=s, device=d),
                         vol=wp.zeros(mesh.n_capsules, dtype=s, device=d))
-        a, b, c = X[tris[:, 0]], X[tris[:, 1]], X[tris[:, 2]]
-        self.V0 = np.bincount(model.host["tri_capsule"], mesh.tri_weight * np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0,
-                              mesh.n_capsules)
+        self.V0 = dg.volume_area(X, tris, mesh.tri_weight, mesh.capsule_tri_start)[0]
         self.last = {}
 
     def measure(self, x) -> dict:
