@@ -53,7 +53,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    grids = [tuple(int(v) for v in g.split("x")) for g in a.grids.split(",")]
+    grids = sc.parse_grids(a.grids)
     res = []
     t0 = time.perf_counter()
     for G in (float(v) for v in a.G.split(",")):

@@ -95,7 +95,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    grid = tuple(int(v) for v in a.grid.split("x"))
+    grid, = sc.parse_grids(a.grid, "--grid")
     Gs = (0.05, 0.2) if a.quick else G_VALUES
     t_end = 0.5 if a.quick else a.t_end
     if a.quick:

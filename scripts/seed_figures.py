@@ -91,18 +91,15 @@ def main(argv=None):
         return
     Gs = (0.05, 1.0) if a.quick else G_VALUES
     t_end = 0.3 if a.quick else a.t_end
-    grid_of = lambda s: tuple(int(v) for v in s.split("x"))  # noqa: E731
     cases = []
     t0 = time.perf_counter()
     for G in Gs:
-        for sg in a.seed_grids.split(","):
-            g = grid_of(sg)
+        for g in sc.parse_grids(a.seed_grids, "--seed-grids"):
             dt = min(0.005 if G >= 0.05 else 0.002, stable_dt(G, g, "seed", "euler"))
             cases.append(run_case(G, g, "seed", dt, t_end, "euler", a.device))
             print(f"seed   G={G:<7} {g}: {cases[-1]['status']:9s} onset {cases[-1]['onset']} plateau "
                   f"{plateau(cases[-1])[0]:.4f} ({cases[-1]['wall']:.1f} s)", flush=True)
-        for eg in a.energy_grids.split(","):
-            g = grid_of(eg)
+        for g in sc.parse_grids(a.energy_grids, "--energy-grids"):
             dt = min(0.01, stable_dt(G, g, "energy"))
             cases.append(run_case(G, g, "energy", dt, t_end + (2.0 if not a.quick else 0.0), "rk2", a.device))
             print(f"energy G={G:<7} {g}: {cases[-1]['status']:9s} D_inf {plateau(cases[-1])[0]:.4f}"

@@ -76,7 +76,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    grid = (8, 4) if a.quick else tuple(int(v) for v in a.grid.split("x"))
+    grid = (8, 4) if a.quick else sc.parse_grids(a.grid, "--grid")[0]
     T = 0.4 if a.quick else a.t_end
     t0 = time.perf_counter()
     Gs = (0.05, 1.0) if a.quick else (0.0125, 0.025, 0.05, 0.1, 0.2, 1.0)

@@ -33,8 +33,7 @@ def main(argv=None):
             f"{slow_th:.2f}) | l=2 fast tau (theory {fast_th:.3f}) | spectral radius G | asymmetry | s |",
             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for forces in a.forces.split(","):
-        for g in a.grids.split(","):
-            N, M = (int(v) for v in g.split("x"))
+        for N, M in sc.parse_grids(a.grids):
             t0 = time.perf_counter()
             m = mdl.Model.from_scene(sc.from_dict({"capsule": {"grid": [N, M]},
                                                    "membrane": {"G": 1.0, "forces": forces, "law": a.law}}))

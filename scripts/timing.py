@@ -63,8 +63,7 @@ def main(argv=None):
     wp.init()
     dev = wp.get_device(a.device)
     rows = []
-    for g in a.grids.split(","):
-        grid = tuple(int(v) for v in g.split("x"))
+    for grid in sc.parse_grids(a.grids):
         for forces in a.forces.split(","):
             n = max(3, a.steps if grid[0] <= 64 or dev.is_cuda else a.steps // 4)
             r = time_case(grid, forces, a.integrator, a.device, n, a.precision)

@@ -27,6 +27,8 @@ def test_check_prints_full_scene(capsys):
     (["run", "nosuchscene"], "bundled"),
     (["run", "--set", "capsule.grid=[2, 2]"], "capsule.grid"),
     (["run", "--device", "cuda:7"], "--device 'cuda:7'"),
+    (["convergence", "--grids", "16x8,16by8"], "--grids = '16by8': must be written NxM"),
+    (["convergence", "--grids", "16x2"], "M >= 3"),
 ])
 def test_bad_input_exit_code_and_message(args, msg, capsys):
     assert cli.main(args) == 2

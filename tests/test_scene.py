@@ -12,6 +12,14 @@ def test_defaults_round_trip():
     assert again.to_dict() == s.to_dict()
 
 
+def test_parse_grids():
+    assert sc.parse_grids("16x8, 24x12") == [(16, 8), (24, 12)]
+    with pytest.raises(sc.SceneError, match="--seed-grids = '16-8': must be written NxM"):
+        sc.parse_grids("16x8,16-8", "--seed-grids")
+    with pytest.raises(sc.SceneError, match="N >= 4"):
+        sc.parse_grids("2x8")
+
+
 @pytest.mark.parametrize(
     "text, field, allowed",
     [

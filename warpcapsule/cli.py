@@ -126,6 +126,7 @@ def cmd_critical(args) -> int:
 
 def cmd_convergence(args) -> int:
     from . import convergence as cv
+    from . import scene as sc
 
     if args.reanalyse:
         runs, refs, orders, outputs = cv.load(args.reanalyse)
@@ -136,7 +137,7 @@ def cmd_convergence(args) -> int:
                 print(line)
         return 0
     scene, path = load_scene(args)
-    grids = [tuple(int(v) for v in g.split("x")) for g in args.grids.split(",")]
+    grids = sc.parse_grids(args.grids)
     if args.tols:
         dts, tols = ["auto"], [float(v) for v in args.tols.split(",")]
     else:

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from . import model as mdl
+from . import scene as sc
 from . import simulation as sim
 from . import stepper as stp
 
@@ -196,8 +197,7 @@ def load(folder):
                                               "steps", "s_per_step") and not k.startswith("err_")]
     runs = []
     for r in rows:
-        N, M = (int(v) for v in r["grid"].split("x"))
-        runs.append(Run((N, M), r["dt"], r["integrator"], r["precision"], r["device"],
+        runs.append(Run(sc.parse_grids(r["grid"], "convergence.csv grid")[0], r["dt"], r["integrator"], r["precision"], r["device"],
                         {o: float(r[o]) for o in outputs}, float(r["wall_s"]), int(r["steps"]), r["status"]))
     space = [r for r in runs if str(r.dt).startswith("auto")]
     if not space:  # an older study: the space ladder at its finest fixed dt

@@ -54,6 +54,23 @@ def _grid(v):
     return None
 
 
+def parse_grids(text: str, field: str = "--grids") -> list:
+    """Grids written NxM, comma-separated ("16x8,24x12"), as [(N, M), ...], each checked as capsule.grid
+    is; a bad one raises SceneError naming `field`."""
+    out = []
+    for g in text.split(","):
+        parts = g.strip().split("x")
+        try:
+            v = [int(p) for p in parts]
+        except ValueError:
+            v = []
+        err = _grid(v) if len(parts) == 2 and v else "must be written NxM, two integers (e.g. 16x8)"
+        if err:
+            raise SceneError(f"{field} = {g!r}: {err}")
+        out.append(tuple(v))
+    return out
+
+
 def _vec3(v):
     if len(v) != 3 or not all(isinstance(k, (int, float)) and not isinstance(k, bool) for k in v):
         return "must be a list of 3 numbers"
