@@ -108,25 +108,33 @@ def main(argv=None):
     print(f"total {time.perf_counter() - t0:.0f} s")
 
 
+def d_theta_figure(plt, cases, label, title, path, theta_line=None):
+    """D_xy and theta / pi against kt, one line per case (label(case) in the legend)."""
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    for c in cases:
+        ax[0].plot(c["t"], c["D"], label=label(c))
+        ax[1].plot(c["t"], c["theta"] / np.pi)
+    if theta_line is not None:
+        ax[1].axhline(theta_line, color="k", ls=":", lw=0.8)
+    ax[0].set_ylabel("D_xy")
+    ax[1].set_ylabel("theta / pi")
+    for x in ax:
+        x.set_xlabel("kt")
+    ax[0].legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
 def write(out, fig13, fig15, fig16, fig17, grid):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
-    for c in fig13:
-        ax[0].plot(c["t"], c["D"], label=f"G={c['G']:g}")
-        ax[1].plot(c["t"], c["theta"] / np.pi)
-    ax[0].set_ylabel("D_xy")
-    ax[1].set_ylabel("theta / pi")
-    for x in ax:
-        x.set_xlabel("kt")
-    ax[0].legend(fontsize=7)
-    fig.suptitle("Fig. 13: oblate spheroid b/c = 2, theta0 = pi/4")
-    fig.tight_layout()
-    fig.savefig(out / "fig13.png", dpi=130)
-    plt.close(fig)
+    d_theta_figure(plt, fig13, lambda c: f"G={c['G']:g}", "Fig. 13: oblate spheroid b/c = 2, theta0 = pi/4",
+                   out / "fig13.png")
 
     fig, ax = plt.subplots(1, 2, figsize=(10, 5))
     for axi, (G, times) in zip(ax, ((0.025, (0.0, 0.1, 0.2, 0.3)), (0.1, (0.195, 0.395, 0.595, 0.795)))):
@@ -150,20 +158,8 @@ def write(out, fig13, fig15, fig16, fig17, grid):
     fig.savefig(out / "fig14.png", dpi=130)
     plt.close(fig)
 
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
-    for c in fig15:
-        ax[0].plot(c["t"], c["D"], label=f"theta0={c['theta0'] / np.pi:.2f} pi")
-        ax[1].plot(c["t"], c["theta"] / np.pi)
-    ax[1].axhline(0.13, color="k", ls=":", lw=0.8)
-    ax[0].set_ylabel("D_xy")
-    ax[1].set_ylabel("theta / pi")
-    for x in ax:
-        x.set_xlabel("kt")
-    ax[0].legend(fontsize=7)
-    fig.suptitle("Fig. 15: G = 0.1, b/c = 2 (dotted: the seed's 0.13 pi)")
-    fig.tight_layout()
-    fig.savefig(out / "fig15.png", dpi=130)
-    plt.close(fig)
+    d_theta_figure(plt, fig15, lambda c: f"theta0={c['theta0'] / np.pi:.2f} pi",
+                   "Fig. 15: G = 0.1, b/c = 2 (dotted: the seed's 0.13 pi)", out / "fig15.png", theta_line=0.13)
 
     fig, ax = plt.subplots(2, 2, figsize=(10, 7))
     for c in fig16:
@@ -204,7 +200,7 @@ def write(out, fig13, fig15, fig16, fig17, grid):
     for name, group in (("fig13", fig13), ("fig15", fig15)):
         for c in group:
             Tp, f = tank_treading(c["path"])
-            th_m, th_s, D_m, D_s = late_inclination(c, f)
+            th_m, th_s, D_m, D_s = c["late"] = late_inclination(c, f)
             if c["status"] == "completed" and c["G"] == 0.1:
                 fs.append(f)
                 incl.append(th_m)
@@ -221,7 +217,7 @@ def write(out, fig13, fig15, fig16, fig17, grid):
             f"| tank-treading f/k (G = 0.1) | 0.30 | {np.mean(fs):.3f} |" if fs else "",
             f"| long-time inclination theta/pi (G = 0.1) | 0.13 (about 21 deg) | {np.mean(incl):.3f} ({180 * np.mean(incl):.1f} deg) |" if incl else "",
             f"| relaxation time tau (mu a / E h) | 7.0 | {np.mean(taus):.2f} |" if taus else "",
-            "| critical G | just below 0.2 | " + ", ".join(f"G={c['G']:g}: {c['status']}, late D {late_inclination(c, tank_treading(c['path'])[1])[2]:.3f}" for c in crit) + " |"]
+            "| critical G | just below 0.2 | " + ", ".join(f"G={c['G']:g}: {c['status']}, late D {c['late'][2]:.3f}" for c in crit) + " |"]
     text = (f"oblate spheroid b/c = 2, seed law, energy forces, grid {grid[0]}x{grid[1]}, RK2, dt = min(0.01, half "
             f"the explicit limit)\n\n" + "\n".join(r for r in head if r) + "\n\nRelaxation fits: " + fits + "\n\n" +
             "\n".join(rows) + "\n")
