@@ -103,6 +103,10 @@ class Run:
     def label(self):
         return f"{self.grid[0]}x{self.grid[1]} dt={self.dt} {self.integrator} {self.precision}"
 
+    @property
+    def summary(self):
+        return f"{self.label}: " + ", ".join(f"{k}={v:.6g}" for k, v in self.outputs.items()) + f" ({self.wall:.1f} s)"
+
 
 def run_one(scene, grid, dt, integrator, precision, device, outputs, tol=None) -> Run:
     over = {"capsule.grid": list(grid), "time.integrator": integrator, "output.frames": False}
@@ -139,11 +143,10 @@ def study(scene, grids, dts, integrators=("rk2",), precisions=("fp64",), outputs
         r = run_one(scene, g, "auto", "rk23", precisions[0], device, outputs, space_tol)
         runs.append(r)
         space.append(r)
-        log(f"{r.label}: " + ", ".join(f"{k}={v:.6g}" for k, v in r.outputs.items()) + f" ({r.wall:.1f} s)")
+        log(r.summary)
     time_runs = _time_ladders(scene, grids, dts, tols, integrators, precisions, outputs, device, runs, log)
     refs, orders = analyse(space, time_runs, outputs, dts, log)
-    for r in runs:
-        r.errors = {o: abs(r.outputs[o] - refs[o]) if np.isfinite(refs[o]) else float("nan") for o in outputs}
+    fill_errors(runs, refs, outputs)
     return runs, refs, orders
 
 
@@ -171,6 +174,12 @@ def analyse(space, time_runs, outputs, dts, log=print):
     return refs, orders
 
 
+def fill_errors(runs, refs, outputs):
+    """Each run's error |f - f_inf| against the references (nan where a reference is)."""
+    for r in runs:
+        r.errors = {o: abs(r.outputs[o] - refs[o]) if np.isfinite(refs[o]) else float("nan") for o in outputs}
+
+
 def _time_ladders(scene, grids, dts, tols, integrators, precisions, outputs, device, runs, log):
     """The time ladder on the finest grid of the space ladder, for every integrator and precision."""
     g = grids[-1]
@@ -183,7 +192,7 @@ def _time_ladders(scene, grids, dts, tols, integrators, precisions, outputs, dev
                 tol = tols[k] if dt == "auto" else None
                 r = run_one(scene, g, dt, integ, prec, device, outputs, tol)
                 runs.append(r)
-                log(f"{r.label}: " + ", ".join(f"{kk}={v:.6g}" for kk, v in r.outputs.items()) + f" ({r.wall:.1f} s)")
+                log(r.summary)
                 series.append(r)
             time_runs.append((integ, prec, series))
     return time_runs
@@ -197,8 +206,9 @@ def load(folder):
                                               "steps", "s_per_step") and not k.startswith("err_")]
     runs = []
     for r in rows:
-        runs.append(Run(sc.parse_grids(r["grid"], "convergence.csv grid")[0], r["dt"], r["integrator"], r["precision"], r["device"],
-                        {o: float(r[o]) for o in outputs}, float(r["wall_s"]), int(r["steps"]), r["status"]))
+        grid = sc.parse_grids(r["grid"], "convergence.csv grid")[0]
+        runs.append(Run(grid, r["dt"], r["integrator"], r["precision"], r["device"], {o: float(r[o]) for o in outputs},
+                        float(r["wall_s"]), int(r["steps"]), r["status"]))
     space = [r for r in runs if str(r.dt).startswith("auto")]
     if not space:  # an older study: the space ladder at its finest fixed dt
         first = (runs[0].integrator, runs[0].precision)
@@ -217,8 +227,7 @@ def load(folder):
     dts = sorted({float(r.dt) for rs in time_runs.values() for r in rs}, reverse=True) or ["auto"]
     tl = [(i, p, sorted(rs, key=lambda r: -float(r.dt))) for (i, p), rs in time_runs.items()]
     refs, orders = analyse(space, tl, outputs, dts, log=lambda *_: None)
-    for r in runs:
-        r.errors = {o: abs(r.outputs[o] - refs[o]) if np.isfinite(refs[o]) else float("nan") for o in outputs}
+    fill_errors(runs, refs, outputs)
     return runs, refs, orders, outputs
 
 
