@@ -99,6 +99,7 @@ class Simulation:
         self.frame_checks = list(frame_checks)
         self.analyses = an.analyses_for(self)
         self.monitor = health.HealthMonitor(model) if checks is None else None
+        self._checked_step = -1
         self.dt_history = []
         self.rejections = 0
         # fixed steps on a GPU replay a captured CUDA graph (one per step size and shear rate)
@@ -118,7 +119,8 @@ class Simulation:
         u = self.u.numpy().astype(np.float64)
         d = self.diag(x, u)
         if self.monitor is not None:
-            h = self.monitor.measure(self.state.x)
+            # the health check of this step (if it ran) measured this very state
+            h = self.monitor.last if self._checked_step == self.step_count else self.monitor.measure(self.state.x)
             d.update({"min_area_ratio": h["min_area"], "min_normal_cos": h["min_cos"],
                       "aspect_growth": h["aspect_growth"]})
         for k in self.history:
@@ -152,6 +154,7 @@ class Simulation:
     def _check(self):
         if self.monitor is not None and self.step_count % self.scene.checks.every == 0:
             self.monitor.check(self, self.state.x)
+            self._checked_step = self.step_count
         if self.checks:
             xh = self.state.x.numpy()
             for chk in self.checks:
