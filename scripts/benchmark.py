@@ -102,7 +102,13 @@ def numpy_all_pairs(tgt, src, q, chunk=64):
     return out
 
 
-def part_a(device, cases, precisions, peaks, rows, use_torch):
+def far_variants(prec):
+    """(targets per thread, fp64 1/|r| start) of the tiled far field; fp32 has one 1/|r|."""
+    modes = single_layer.RSQRT_MODES if prec == "fp64" else single_layer.RSQRT_MODES[:1]
+    return [(P, m) for P in single_layer.PER_THREAD for m in modes]
+
+
+def part_a(device, cases, precisions, peaks, rows, use_torch, variants=False):
     dev = wp.get_device(device)
     sync = lambda: wp.synchronize_device(device)  # noqa: E731
     for label, grids in cases:
@@ -119,7 +125,17 @@ def part_a(device, cases, precisions, peaks, rows, use_torch):
                 sx = wp.array(np.vstack([S, np.zeros((nsp - ns, 3))]), dtype=T.vec3, device=device)
                 sq = wp.array(np.vstack([Q, np.zeros((nsp - ns, 3))]), dtype=T.vec3, device=device)
                 single_layer.launch_pad_sources(k, sx, sq, ns)
-                plan = single_layer.TiledAllPairs(k, n, nsp, device, T.vec3)
+                # the other far-field variants first, each checked against the default's result
+                for P, mode in (far_variants(prec) if variants else []):
+                    plan = single_layer.TiledAllPairs(scalar, n, nsp, device, per_thread=P, rsqrt=mode)
+                    t_v = timed(lambda: plan(tgt, sx, sq, far), sync)
+                    rows.append(dict(part="A2", case=label, precision=prec, targets=n, sources=ns,
+                                     kind=f"P={P} {mode} (S={plan.splits})", ms=t_v * 1e3, pairs_per_s=n * ns / t_v,
+                                     default=(P, mode) == (single_layer.DEFAULT_PER_THREAD, single_layer.DEFAULT_RSQRT),
+                                     u=far.numpy().astype(np.float64)))
+                    print(f"A2 {label:18s} {prec} {rows[-1]['kind']:24s} {t_v * 1e3:9.3f} ms {n * ns / t_v:.3g} pairs/s",
+                          flush=True)
+                plan = single_layer.TiledAllPairs(scalar, n, nsp, device)
                 fn = lambda: plan(tgt, sx, sq, far)  # noqa: E731
                 kind = f"warp tiled (S={plan.splits})"
             else:
@@ -129,6 +145,9 @@ def part_a(device, cases, precisions, peaks, rows, use_torch):
                 kind = "warp"
             t_w = timed(fn, sync)
             u_w = far.numpy().astype(np.float64)
+            for r in rows:
+                if r["part"] == "A2" and "u" in r:
+                    r["rel_diff"] = float(np.abs(r.pop("u") - u_w).max() / np.abs(u_w).max())
             if dev.is_cuda and use_torch and n * ns <= TORCH_MAX_PAIRS:
                 import torch
 
@@ -213,6 +232,14 @@ def write(out: Path, rows, device, peaks):
                       f"{r['keops_ratio']:.2f} |")
     if KEOPS.get("why"):
         md += ["", f"pykeops: not run ({KEOPS['why']})"]
+    if any(r["part"] == "A2" for r in rows):
+        md += ["", "## A2. Far-field variants (targets per thread P, fp64 1/|r| start)", "",
+               "| case | precision | variant | default | ms | pairs/s | max rel. diff from the default |",
+               "| --- | --- | --- | --- | --- | --- | --- |"]
+        for r in rows:
+            if r["part"] == "A2":
+                md.append(f"| {r['case']} | {r['precision']} | {r['kind']} | {'yes' if r['default'] else ''} | "
+                          f"{r['ms']:.3f} | {r['pairs_per_s']:.3g} | {r.get('rel_diff', float('nan')):.1e} |")
     md += ["", "## B. Whole RK2 time steps", "", "| grid | nodes | precision | CUDA graph | ms/step | steps/s |",
            "| --- | --- | --- | --- | --- | --- |"]
     for r in rows:
@@ -227,6 +254,15 @@ def write(out: Path, rows, device, peaks):
     print("\n".join(md))
 
 
+def parse_case(text):
+    """'16x64x32' -> ('16 x 64x32', [(64, 32)] * 16)."""
+    try:
+        k, N, M = (int(v) for v in text.strip().split("x"))
+    except ValueError:
+        raise SystemExit(f"--cases = {text!r}: each case must be written KxNxM (K capsules of an NxM grid)")
+    return f"{k} x {N}x{M}", [(N, M)] * k
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--device", default="cpu")
@@ -237,6 +273,9 @@ def main(argv=None):
     ap.add_argument("--no-torch", action="store_true")
     ap.add_argument("--parts", default="A,B")
     ap.add_argument("--graph-only", action="store_true", help="part B: CUDA-graph steps only")
+    ap.add_argument("--variants", action="store_true", help="part A on a GPU: time every far-field variant too")
+    ap.add_argument("--cases", default=None,
+                    help="part A cases instead of the default list: KxNxM,... (K capsules of an NxM grid), e.g. 16x64x32")
     a = ap.parse_args(argv)
     wp.init()
     peaks = {k: v for k, v in (("fp32", a.peak_fp32), ("fp64", a.peak_fp64)) if v}
@@ -248,8 +287,10 @@ def main(argv=None):
         cases = [("1 x 64x32", [(64, 32)]), ("1 x 128x64", [(128, 64)]), ("1 x 256x128", [(256, 128)]),
                  ("1 x 512x256", [(512, 256)]), ("16 x 64x32", [(64, 32)] * 16), ("64 x 64x32", [(64, 32)] * 64)]
         grids_b = [(16, 8), (32, 16), (64, 32), (128, 64), (256, 128)]
+    if a.cases:
+        cases = [parse_case(c) for c in a.cases.split(",")]
     if "A" in a.parts:
-        part_a(a.device, cases, ("fp64", "fp32"), peaks, rows, not a.no_torch)
+        part_a(a.device, cases, ("fp64", "fp32"), peaks, rows, not a.no_torch, a.variants)
     if "B" in a.parts:
         part_b(a.device, grids_b, ("fp64", "fp32"), rows, graphs=(True,) if a.graph_only else None)
     write(Path(a.out), rows, a.device, peaks)

@@ -20,6 +20,7 @@ sys.path.insert(0, str(SCRIPTS))
     ("stability_table", ["--grids", "8x4", "--forces", "energy", "--out", "{out}/stability.md"], ["stability.md"]),
     ("timing", ["--grids", "8x4", "--steps", "2", "--out", "{out}/timing.md"], ["timing.md"]),
     ("benchmark", ["--small", "--parts", "B"], ["benchmark.md", "benchmark.csv"]),
+    ("benchmark", ["--parts", "A", "--cases", "2x8x4"], ["benchmark.md", "benchmark.csv"]),
 ])
 def test_script_runs(name, args, files, tmp_path):
     import importlib
@@ -31,3 +32,10 @@ def test_script_runs(name, args, files, tmp_path):
     mod.main(argv)
     for f in files:
         assert (tmp_path / f).exists(), f
+
+
+def test_benchmark_rejects_a_bad_case():
+    import benchmark
+
+    with pytest.raises(SystemExit, match="--cases = '2x8': each case must be written KxNxM"):
+        benchmark.main(["--parts", "A", "--cases", "2x8"])

@@ -12,6 +12,7 @@ import warp as wp
 
 from helpers import make_model
 from warpcapsule import reference as ref
+from warpcapsule.kernels import common, single_layer
 from warpcapsule.stepper import observed_order
 
 OMEGA = np.array([0.3, -0.5, 1.0])
@@ -137,3 +138,52 @@ def test_tiled_far_field_equals_the_simple_loop(device, precision):
     u_tiled = v.single_layer(xa, dens)
     tol = 1e-13 if precision == "fp64" else 1e-5
     np.testing.assert_allclose(u_tiled, u_loop, atol=tol * np.abs(u_loop).max())
+
+
+@pytest.mark.parametrize("precision", ["fp64", "fp32"])
+@pytest.mark.parametrize("per_thread", single_layer.PER_THREAD)
+@pytest.mark.parametrize("rsqrt", single_layer.RSQRT_MODES)
+def test_far_field_variants_equal_the_simple_loop(device, precision, per_thread, rsqrt):
+    """Every variant of the tiled far field (targets per thread, fp64 1/|r| start) against the
+    one-thread-per-target loop on random points: 300 targets (not a multiple of the 128-thread
+    block), 1000 sources padded to 1024. Measured on the CPU: 1.1e-15 fp64, 8.6e-7 fp32."""
+    scalar = wp.float64 if precision == "fp64" else wp.float32
+    vec3 = common.types(scalar).vec3
+    rng = np.random.default_rng(1)
+    n, ns = 300, 1000
+    X, S, Q = rng.standard_normal((n, 3)), rng.standard_normal((ns, 3)), rng.standard_normal((ns, 3))
+    k = single_layer.build(scalar)
+    tgt = wp.array(X, dtype=vec3, device=device)
+    far = wp.zeros(n, dtype=vec3, device=device)
+    single_layer.launch_all_pairs(k, tgt, wp.array(S, dtype=vec3, device=device),
+                                  wp.array(Q, dtype=vec3, device=device), far)
+    u_loop = far.numpy().astype(np.float64)
+    nsp = single_layer.padded(ns)
+    sx = wp.array(np.vstack([S, np.zeros((nsp - ns, 3))]), dtype=vec3, device=device)
+    sq = wp.array(np.vstack([Q, np.zeros((nsp - ns, 3))]), dtype=vec3, device=device)
+    single_layer.launch_pad_sources(k, sx, sq, ns)
+    plan = single_layer.TiledAllPairs(scalar, n, nsp, device, per_thread=per_thread, rsqrt=rsqrt)
+    assert plan.splits > 1
+    plan(tgt, sx, sq, far)
+    tol = 4e-15 if precision == "fp64" else 3e-6
+    np.testing.assert_allclose(far.numpy(), u_loop, atol=tol * np.abs(u_loop).max())
+
+
+@pytest.mark.parametrize("rsqrt", single_layer.RSQRT_MODES)
+def test_far_field_inverse_length_is_fp64_round_off(device, rsqrt):
+    """1/|r| of the fp64 far field (an approximate start refined by one third-order step) against
+    NumPy over r^2 in [1e-8, 1e13]: within 2 ulp (the exact 1/sqrt on the CPU; measured 2.2e-16)."""
+    rng = np.random.default_rng(3)
+    d2 = 10.0 ** rng.uniform(-8, 13, 1 << 16)
+    k = single_layer.build_far(wp.float64, 1, rsqrt)
+    a = wp.array(d2, dtype=wp.float64, device=device)
+    y = wp.zeros_like(a)
+    wp.launch(k.inv_len_values, dim=len(d2), inputs=[a, y], device=device)
+    np.testing.assert_allclose(y.numpy(), 1.0 / np.sqrt(d2), rtol=4.5e-16, atol=0)
+
+
+def test_far_field_options_are_checked():
+    with pytest.raises(ValueError, match="per_thread = 3"):
+        single_layer.build_far(wp.float64, 3, "native")
+    with pytest.raises(ValueError, match="rsqrt = 'exact'"):
+        single_layer.build_far(wp.float64, 1, "exact")

@@ -440,7 +440,7 @@ class Velocity:
             ]
         if self.tiled:
             single_layer.launch_pad_sources(self.k_sl, b["src_x"], b["src_q"], ns)
-            self.far_field = single_layer.TiledAllPairs(self.k_sl, n, ns_alloc, d, T.vec3)
+            self.far_field = single_layer.TiledAllPairs(s, n, ns_alloc, d)
         else:
             self.far_field = lambda x, sx, sq, far: single_layer.launch_all_pairs(self.k_sl, x, sx, sq, far)
         self.passes += [
