@@ -53,7 +53,6 @@ def build(scalar):
     zero, half, one = scalar(0.0), scalar(0.5), scalar(1.0)
     third = scalar(1.0 / 3.0)
     stokeslet = C.stokeslet
-    TILE = TILE_SIZE
 
     @wp.func
     def area3(a: vec3, b: vec3, c: vec3):
@@ -324,7 +323,6 @@ def build(scalar):
         src_q[s] = vec3(zero, zero, zero)
 
     return SimpleNamespace(
-        TILE=TILE,
         pad_sources=pad_sources,
         triangle_sources_fem=triangle_sources_fem,
         triangle_sources_seed=triangle_sources_seed,
@@ -376,7 +374,7 @@ def rsqrt_approx32(d2: wp.float32) -> wp.float32: ...
 
 
 @functools.cache
-def build_far(scalar, per_thread: int = 1, rsqrt: str = "native"):
+def build_far(scalar, per_thread: int = DEFAULT_PER_THREAD, rsqrt: str = DEFAULT_RSQRT):
     """The tiled far-field kernel: blocks of TILE threads, each thread `per_thread` targets, load TILE
     sources at a time into shared memory (wp.tile_load) and gather them (no atomics); the sources are
     split over thread groups (a 1-D launch of splits x threads) whose partial sums `reduce_partial`
@@ -483,8 +481,8 @@ def build_far(scalar, per_thread: int = 1, rsqrt: str = "native"):
         i = wp.tid()
         y[i] = inv_len(d2[i])
 
-    return SimpleNamespace(TILE=TILE, per_thread=P, rsqrt=rsqrt, far_tiled=far_tiled,
-                           reduce_partial=reduce_partial, inv_len_values=inv_len_values)
+    return SimpleNamespace(TILE=TILE, far_tiled=far_tiled, reduce_partial=reduce_partial,
+                           inv_len_values=inv_len_values)
 
 
 # ---------------------------------------------------------------------------------------------

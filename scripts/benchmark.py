@@ -125,16 +125,6 @@ def part_a(device, cases, precisions, peaks, rows, use_torch, variants=False):
                 sx = wp.array(np.vstack([S, np.zeros((nsp - ns, 3))]), dtype=T.vec3, device=device)
                 sq = wp.array(np.vstack([Q, np.zeros((nsp - ns, 3))]), dtype=T.vec3, device=device)
                 single_layer.launch_pad_sources(k, sx, sq, ns)
-                # the other far-field variants first, each checked against the default's result
-                for P, mode in (far_variants(prec) if variants else []):
-                    plan = single_layer.TiledAllPairs(scalar, n, nsp, device, per_thread=P, rsqrt=mode)
-                    t_v = timed(lambda: plan(tgt, sx, sq, far), sync)
-                    rows.append(dict(part="A2", case=label, precision=prec, targets=n, sources=ns,
-                                     kind=f"P={P} {mode} (S={plan.splits})", ms=t_v * 1e3, pairs_per_s=n * ns / t_v,
-                                     default=(P, mode) == (single_layer.DEFAULT_PER_THREAD, single_layer.DEFAULT_RSQRT),
-                                     u=far.numpy().astype(np.float64)))
-                    print(f"A2 {label:18s} {prec} {rows[-1]['kind']:24s} {t_v * 1e3:9.3f} ms {n * ns / t_v:.3g} pairs/s",
-                          flush=True)
                 plan = single_layer.TiledAllPairs(scalar, n, nsp, device)
                 fn = lambda: plan(tgt, sx, sq, far)  # noqa: E731
                 kind = f"warp tiled (S={plan.splits})"
@@ -145,9 +135,20 @@ def part_a(device, cases, precisions, peaks, rows, use_torch, variants=False):
                 kind = "warp"
             t_w = timed(fn, sync)
             u_w = far.numpy().astype(np.float64)
-            for r in rows:
-                if r["part"] == "A2" and "u" in r:
-                    r["rel_diff"] = float(np.abs(r.pop("u") - u_w).max() / np.abs(u_w).max())
+            # every far-field variant, each checked against the default's result
+            for P, mode in (far_variants(prec) if dev.is_cuda and variants else []):
+                default = (P, mode) == (single_layer.DEFAULT_PER_THREAD, single_layer.DEFAULT_RSQRT)
+                if default:  # measured above
+                    vplan, t_v, diff = plan, t_w, 0.0
+                else:
+                    vplan = single_layer.TiledAllPairs(scalar, n, nsp, device, per_thread=P, rsqrt=mode)
+                    t_v = timed(lambda: vplan(tgt, sx, sq, far), sync)
+                    diff = float(np.abs(far.numpy() - u_w).max() / np.abs(u_w).max())
+                rows.append(dict(part="A2", case=label, precision=prec, targets=n, sources=ns,
+                                 kind=f"P={P} {mode} (S={vplan.splits})", ms=t_v * 1e3, pairs_per_s=n * ns / t_v,
+                                 default=default, rel_diff=diff))
+                print(f"A2 {label:18s} {prec} {rows[-1]['kind']:24s} {t_v * 1e3:9.3f} ms {n * ns / t_v:.3g} pairs/s",
+                      flush=True)
             if dev.is_cuda and use_torch and n * ns <= TORCH_MAX_PAIRS:
                 import torch
 
@@ -239,7 +240,7 @@ def write(out: Path, rows, device, peaks):
         for r in rows:
             if r["part"] == "A2":
                 md.append(f"| {r['case']} | {r['precision']} | {r['kind']} | {'yes' if r['default'] else ''} | "
-                          f"{r['ms']:.3f} | {r['pairs_per_s']:.3g} | {r.get('rel_diff', float('nan')):.1e} |")
+                          f"{r['ms']:.3f} | {r['pairs_per_s']:.3g} | {r['rel_diff']:.1e} |")
     md += ["", "## B. Whole RK2 time steps", "", "| grid | nodes | precision | CUDA graph | ms/step | steps/s |",
            "| --- | --- | --- | --- | --- | --- |"]
     for r in rows:
