@@ -1,16 +1,12 @@
-"""Precision-parametrised Warp types and the strain-energy laws, shared by the kernel modules.
+"""Precision-parametrised Warp types, the law dispatch and the Stokeslet, shared by the kernel modules.
 
 Every kernel module builds its kernels with `build(scalar)` for scalar = wp.float64 (default) or
 wp.float32; literals inside kernels are typed with that scalar (a bare float literal is fp32).
 
-Strain-energy functions W(A1, A2) (seed eqs. 2.9-2.14), per unit unstressed area, with
-A1 = ln(l1 l2) and A2 = (l1^2 + l2^2 - 2) / 2. Each law is a branch of `law_dW` (the partial
-derivatives, for eq. 2.10) and of `law_W` (the energy, for the energy-consistent forces); its
-parameters come in a vec4 `p` per capsule (tension unit mu k a), filled by warpcapsule/laws.py:
-  law 0 "seed"        (2.11)-(2.13): W = Eh/3 (A1^2 - A1 + A2)             p = (Eh, -, -, -)
-  law 1 "skalak"      (2.14):  W = B/4 [2 A2 (A2 + 1) + 1 - e^{2A1}] + C/8 (e^{2A1} - 1)^2
-                                                                              p = (B, C, -, -)
-  law 2 "neo-hookean" W = Gs/2 (2 A2 + e^{-2A1} - 1)                          p = (Gs, -, -, -)
+Strain-energy laws (seed eqs. 2.9-2.14) are defined in kernels/laws.py, each once; `law_W(law, p,
+A1, A2)` and `law_dW(...)` select one by its integer id (its index in laws.LAWS) with a loop
+unrolled at code generation, so no kernel spells a law. p is the law's vec4 of parameters per
+capsule (tension unit mu k a). Stokeslet (2.2): G(r) . f = f / |r| + r (r . f) / |r|^3.
 """
 
 
@@ -36,38 +32,29 @@ def build(scalar):
     T = types(scalar)
     vec2, vec3, vec4 = T.vec2, T.vec3, T.vec4
     one = scalar(1.0)
-    half = scalar(0.5)
-    two = scalar(2.0)
-    three = scalar(3.0)
+
+    from . import laws
+
+    built = tuple(law.build(scalar) for law in laws.LAWS)
+    W_funcs = tuple(w for w, _ in built)
+    dW_funcs = tuple(dw for _, dw in built)
 
     @wp.func
     def law_dW(law: int, p: vec4, A1: scalar, A2: scalar):
-        """(dW/dA1, dW/dA2) of law `law` with parameters p."""
-        w1 = scalar(0.0)
-        w2 = scalar(0.0)
-        if law == 0:
-            w1 = p[0] / three * (two * A1 - one)
-            w2 = p[0] / three
-        elif law == 1:
-            e2 = wp.exp(two * A1)
-            w1 = -half * p[0] * e2 + half * p[1] * (e2 - one) * e2
-            w2 = p[0] * (A2 + half)
-        elif law == 2:
-            w1 = -p[0] * wp.exp(-two * A1)
-            w2 = p[0]
-        return vec2(w1, w2)
+        """(dW/dA1, dW/dA2) of law `law` (its index in kernels/laws.py LAWS) with parameters p."""
+        out = vec2(scalar(0.0), scalar(0.0))
+        for k in range(wp.static(len(dW_funcs))):
+            if law == k:
+                out = wp.static(dW_funcs[k])(p, A1, A2)
+        return out
 
     @wp.func
     def law_W(law: int, p: vec4, A1: scalar, A2: scalar):
-        w = scalar(0.0)
-        if law == 0:
-            w = p[0] / three * (A1 * A1 - A1 + A2)
-        elif law == 1:
-            e2 = wp.exp(two * A1)
-            w = scalar(0.25) * p[0] * (two * A2 * (A2 + one) + one - e2) + scalar(0.125) * p[1] * (e2 - one) * (e2 - one)
-        elif law == 2:
-            w = half * p[0] * (two * A2 + wp.exp(-two * A1) - one)
-        return w
+        out = scalar(0.0)
+        for k in range(wp.static(len(W_funcs))):
+            if law == k:
+                out = wp.static(W_funcs[k])(p, A1, A2)
+        return out
 
     @wp.func
     def stokeslet(r: vec3, f: vec3):
@@ -75,8 +62,4 @@ def build(scalar):
         inv = one / wp.length(r)
         return (f + r * (wp.dot(r, f) * inv * inv)) * inv
 
-    @wp.func
-    def outer(a: vec3, b: vec3):
-        return wp.outer(a, b)
-
-    return SimpleNamespace(types=T, law_dW=law_dW, law_W=law_W, stokeslet=stokeslet, outer=outer)
+    return SimpleNamespace(types=T, law_dW=law_dW, law_W=law_W, stokeslet=stokeslet)

@@ -32,7 +32,7 @@ from warpcapsule import grid as gridmod
 from warpcapsule import model as mdl
 from warpcapsule import scene as sc
 from warpcapsule import simulation as sim
-from warpcapsule.kernels import common, single_layer
+from warpcapsule.kernels import common, far_field
 
 FLOPS_PER_PAIR = 25
 KEOPS = {}
@@ -104,8 +104,8 @@ def numpy_all_pairs(tgt, src, q, chunk=64):
 
 def far_variants(prec):
     """(targets per thread, fp64 1/|r| start) of the tiled far field; fp32 has one 1/|r|."""
-    modes = single_layer.RSQRT_MODES if prec == "fp64" else single_layer.RSQRT_MODES[:1]
-    return [(P, m) for P in single_layer.PER_THREAD for m in modes]
+    modes = far_field.RSQRT_MODES if prec == "fp64" else far_field.RSQRT_MODES[:1]
+    return [(P, m) for P in far_field.PER_THREAD for m in modes]
 
 
 def part_a(device, cases, precisions, peaks, rows, use_torch, variants=False):
@@ -117,31 +117,31 @@ def part_a(device, cases, precisions, peaks, rows, use_torch, variants=False):
         for prec in precisions:
             scalar = wp.float64 if prec == "fp64" else wp.float32
             T = common.types(scalar)
-            k = single_layer.build(scalar)
+            k = far_field.build(scalar)
             tgt = wp.array(X, dtype=T.vec3, device=device)
             far = wp.zeros(n, dtype=T.vec3, device=device)
             if dev.is_cuda:
-                nsp = single_layer.padded(ns)
+                nsp = far_field.padded(ns)
                 sx = wp.array(np.vstack([S, np.zeros((nsp - ns, 3))]), dtype=T.vec3, device=device)
                 sq = wp.array(np.vstack([Q, np.zeros((nsp - ns, 3))]), dtype=T.vec3, device=device)
-                single_layer.launch_pad_sources(k, sx, sq, ns)
-                plan = single_layer.TiledAllPairs(scalar, n, nsp, device)
+                far_field.launch_pad_sources(k, sx, sq, ns)
+                plan = far_field.TiledAllPairs(scalar, n, nsp, device)
                 fn = lambda: plan(tgt, sx, sq, far)  # noqa: E731
                 kind = f"warp tiled (S={plan.splits})"
             else:
                 sx = wp.array(S, dtype=T.vec3, device=device)
                 sq = wp.array(Q, dtype=T.vec3, device=device)
-                fn = lambda: single_layer.launch_all_pairs(k, tgt, sx, sq, far)  # noqa: E731
+                fn = lambda: far_field.launch_all_pairs(k, tgt, sx, sq, far)  # noqa: E731
                 kind = "warp"
             t_w = timed(fn, sync)
             u_w = far.numpy().astype(np.float64)
             # every far-field variant, each checked against the default's result
             for P, mode in (far_variants(prec) if dev.is_cuda and variants else []):
-                default = (P, mode) == (single_layer.DEFAULT_PER_THREAD, single_layer.DEFAULT_RSQRT)
+                default = (P, mode) == (far_field.DEFAULT_PER_THREAD, far_field.DEFAULT_RSQRT)
                 if default:  # measured above
                     vplan, t_v, diff = plan, t_w, 0.0
                 else:
-                    vplan = single_layer.TiledAllPairs(scalar, n, nsp, device, per_thread=P, rsqrt=mode)
+                    vplan = far_field.TiledAllPairs(scalar, n, nsp, device, per_thread=P, rsqrt=mode)
                     t_v = timed(lambda: vplan(tgt, sx, sq, far), sync)
                     diff = float(np.abs(far.numpy() - u_w).max() / np.abs(u_w).max())
                 rows.append(dict(part="A2", case=label, precision=prec, targets=n, sources=ns,
@@ -205,6 +205,7 @@ def part_b(device, grids, precisions, rows, steps=30, graphs=None):
                                       "numerics": {"cuda_graph": graph}, "output": {"frames": False}})
                 m = mdl.Model.from_scene(scene, device=device, precision=prec)
                 s = sim.Simulation(m, checks=[])
+                m.flow.set_time(0.0)  # the shear on (a device parameter of the model)
                 s._advance(1e-5)
                 s._advance(1e-5)  # compile, capture
                 sync = lambda: wp.synchronize_device(device)  # noqa: E731

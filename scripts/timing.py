@@ -20,26 +20,25 @@ import warp as wp
 from warpcapsule import model as mdl
 from warpcapsule import scene as sc
 from warpcapsule import stepper as stp
-from warpcapsule.kernels import advect
 
 
 def time_case(grid, forces, integrator, device, steps, precision="fp64"):
     scene = sc.from_dict({"capsule": {"grid": list(grid)}, "membrane": {"forces": forces, "G": 0.05},
                           "time": {"integrator": integrator, "dt": 1e-4}})
     m = mdl.Model.from_scene(scene, device=device, precision=precision)
+    m.flow.set_time(0.0)
     vel = m.velocity()
-    T = m.types
-    st = stp.Stepper(stp.INTEGRATORS[integrator], m.n_nodes, T.vec3, device, advect.build(m.scalar))
-    x = m.state().x
+    st = stp.Stepper(stp.INTEGRATORS[integrator], m)
+    x = wp.clone(m.arrays["X"])
     x2 = wp.zeros_like(x)
     for _ in range(3):
-        st.step(vel, x, 0.0, 1e-4, x2)
+        st.step(vel, x, 1e-4, x2)
         vel.after_step(x2)
         x, x2 = x2, x
     wp.synchronize_device(device)
     t0 = time.perf_counter()
     for _ in range(steps):
-        st.step(vel, x, 0.0, 1e-4, x2)
+        st.step(vel, x, 1e-4, x2)
         vel.after_step(x2)
         x, x2 = x2, x
     wp.synchronize_device(device)

@@ -16,14 +16,16 @@ def make_model(device="cpu", precision="fp64", **keys):
     return mdl.Model.from_scene(sc.from_dict(d), device=device, precision=precision)
 
 
-def velocity_at(model, x, t=0.0, grad_u=None):
+def velocity_at(model, x, t=0.0):
+    """u at positions x with the incident flow of time t."""
     vel = model.velocity()
     xa = wp.array(np.asarray(x, dtype=np.float64), dtype=model.types.vec3, device=model.device)
     u = wp.zeros(model.n_nodes, dtype=model.types.vec3, device=model.device)
-    vel(xa, t, u, grad_u=grad_u)
+    model.flow.set_time(t)
+    vel(xa, u)
     return u.numpy().astype(np.float64), vel
 
 
 def sphere_nodes(model):
-    X = model.host["X"]
+    X = model.X
     return X / np.linalg.norm(X, axis=1)[:, None]

@@ -72,9 +72,9 @@ def test_tension_integral_equals_nodal_virial():
     d, s = stresslet_at([8, 4], t_end=0.1)
     ps = next(a for a in s.analyses if a.name == "stresslet")
     x = s.state.x.numpy()
-    s.velocity(s.state.x, s.t, s.u)
+    s.velocity(s.state.x, s.state.u)
     _, SB = ps.tensors(s, x)
-    F = s.velocity.buf["F"].numpy()
+    F = s.velocity.forces.outputs["F"].numpy()
     virial = -np.einsum("ni,nj->ij", F, x)
     np.testing.assert_allclose(SB[0], virial, atol=1e-12 * np.abs(virial).max())
 

@@ -26,7 +26,7 @@ def test_sphere_identity_order_and_error_bound():
     vals = []
     for N, M in ((16, 8), (32, 16), (64, 32)):
         m = make_model(**{"capsule.grid": [N, M]})
-        X = m.host["X"]
+        X = m.X
         x = X / np.linalg.norm(X, axis=1)[:, None]
         u = m.velocity().single_layer(wp.array(x, dtype=m.types.vec3), np.tile([1.0, 0.0, 0.0], (len(x), 1)))
         vals.append(u[m.mesh.rings[0][M // 2 - 1][0], 0])

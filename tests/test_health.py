@@ -20,15 +20,15 @@ def check(m, mon, x):
 
 def test_healthy_shape_passes():
     m, mon = monitor_for()
-    h = mon.measure(wp.array(m.host["X"], dtype=m.types.vec3))
+    h = mon.measure(wp.array(m.X, dtype=m.types.vec3))
     assert h["nonfinite"][0] == 0 and h["min_area"][0] == pytest.approx(1.0) and h["sawtooth"][0] < 1e-14
     assert h["min_cos"][0] > 0.9 and h["aspect_growth"][0] == pytest.approx(1.0)
-    check(m, mon, m.host["X"])  # no exception
+    check(m, mon, m.X)  # no exception
 
 
 def test_nan_fires():
     m, mon = monitor_for()
-    x = m.host["X"].copy()
+    x = m.X.copy()
     x[10, 1] = np.nan
     with pytest.raises(health.StopRun, match="non-finite"):
         check(m, mon, x)
@@ -36,7 +36,7 @@ def test_nan_fires():
 
 def test_node_pushed_through_its_neighbour_fires():
     m, mon = monitor_for()
-    x = m.host["X"].copy()
+    x = m.X.copy()
     i, j = m.mesh.rings[0][3, 5], m.mesh.rings[0][3, 6]
     x[i] = x[j] + 0.5 * (x[j] - x[i])  # pushed past its neighbour along the ring: triangles flip
     with pytest.raises(health.StopRun, match="folded or collapsed"):
@@ -46,7 +46,7 @@ def test_node_pushed_through_its_neighbour_fires():
 @pytest.mark.parametrize("kind", ["radial", "tangential", "axial"])
 def test_sawtooth_fires_in_any_direction(kind):
     m, mon = monitor_for()
-    x = m.host["X"].copy()
+    x = m.X.copy()
     ring = m.mesh.rings[0][3]
     phi = np.arctan2(x[ring, 1], x[ring, 0])
     d = {"radial": np.stack([np.cos(phi), np.sin(phi), 0 * phi], 1),
@@ -75,12 +75,12 @@ def test_smooth_ellipse_is_not_a_sawtooth():
 def test_volume_drift_fires():
     m, mon = monitor_for()
     with pytest.raises(health.StopRun, match="volume drifted"):
-        check(m, mon, 1.01 * m.host["X"])
+        check(m, mon, 1.01 * m.X)
 
 
 def test_lost_resolution_fires():
     m, mon = monitor_for(**{"checks.volume": 0.5})
-    x = m.host["X"].copy()
+    x = m.X.copy()
     i = m.mesh.rings[0][3, 0]
     x[i] *= 2.0  # a spike: its triangles tilt 76 degrees from the node normals (not folded)
     with pytest.raises(health.StopRun, match="no longer resolves"):

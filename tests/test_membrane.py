@@ -12,6 +12,7 @@ import pytest
 import warp as wp
 
 from helpers import make_model
+from warpcapsule.components import FORCES
 from warpcapsule import laws, stability
 from warpcapsule.kernels import common, membrane
 
@@ -24,18 +25,18 @@ def rotation(axis, angle):
     return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
 
 
-@pytest.mark.parametrize("forces", ["seed", "energy"])
+@pytest.mark.parametrize("forces", list(FORCES))
 @pytest.mark.parametrize("law", list(laws.LAWS))
 def test_unstressed_and_rigid_motion_give_zero_load(device, forces, law):
     m = make_model(device, **{"capsule.grid": [12, 6], "membrane.forces": forces, "membrane.law": law,
                               "membrane.G": 0.1, "membrane.C": 3.0})
-    X = m.host["X"]
+    X = m.X
     vel = m.velocity()
     R = rotation([0.3, -1.0, 0.5], 0.7)
     for x in (X, X @ R.T + np.array([0.4, -1.2, 2.0])):
         xa = wp.array(x, dtype=m.types.vec3, device=device)
         vel.loads(xa)
-        b = vel.buf
+        b = vel.forces.outputs
         if forces == "seed":
             np.testing.assert_allclose(b["node_T"].numpy(), 0.0, atol=1e-13)
             np.testing.assert_allclose(b["elem_f"].numpy(), 0.0, atol=1e-12)
@@ -101,14 +102,14 @@ def test_energy_forces_are_the_energy_gradient(law, refine):
                       "numerics.membrane_refine": refine})
     vel = m.velocity()
     rng = np.random.default_rng(1)
-    x0 = m.host["X"] * 1.05 + 0.04 * rng.standard_normal(m.host["X"].shape)
+    x0 = m.X * 1.05 + 0.04 * rng.standard_normal(m.X.shape)
 
     def energy(x):
         vel.loads(wp.array(x, dtype=m.types.vec3))
-        return float(vel.buf["tri_energy"].numpy().sum())
+        return float(vel.forces.outputs["tri_energy"].numpy().sum())
 
     vel.loads(wp.array(x0, dtype=m.types.vec3))
-    F = vel.buf["F"].numpy().copy()
+    F = vel.forces.outputs["F"].numpy().copy()
     eps = 1e-6
     fd = np.zeros_like(x0)
     for i in range(x0.shape[0]):
@@ -140,7 +141,7 @@ def _isotropic_errors(forces, grids, s=1.1):
     out = []
     for N, M in grids:
         m = make_model(**{"capsule.grid": [N, M], "membrane.forces": forces, "membrane.G": 1.0})
-        X = m.host["X"]
+        X = m.X
         x = s * X
         vel = m.velocity()
         vel.loads(wp.array(x, dtype=m.types.vec3))
@@ -152,11 +153,11 @@ def _isotropic_errors(forces, grids, s=1.1):
             el = m.mesh.elements
             cen = np.array([x[[v for v in e if v >= 0]].mean(axis=0) for e in el])
             n = cen / np.linalg.norm(cen, axis=1)[:, None]
-            err = np.linalg.norm(vel.buf["elem_f"].numpy() - exact * n, axis=1) / exact
+            err = np.linalg.norm(vel.forces.outputs["elem_f"].numpy() - exact * n, axis=1) / exact
             out.append(err.max())
             continue
         n = x / np.linalg.norm(x, axis=1)[:, None]
-        err = np.linalg.norm(vel.buf["f"].numpy() - exact * n, axis=1) / exact
+        err = np.linalg.norm(vel.forces.outputs["f"].numpy() - exact * n, axis=1) / exact
         g = m.mesh.grids[0]
         polar = np.degrees(np.arccos(np.clip(n[:, 2], -1, 1)))
         band = (polar > 30) & (polar < 150)
@@ -193,10 +194,10 @@ def test_seed_tractions_have_zero_net_force():
     opposite conormals (n_edge is the mean of the two nodal normals)."""
     m = make_model(**{"capsule.grid": [12, 6], "membrane.forces": "seed", "membrane.G": 0.2})
     rng = np.random.default_rng(2)
-    x = m.host["X"] * 1.1 + 0.03 * rng.standard_normal(m.host["X"].shape)
+    x = m.X * 1.1 + 0.03 * rng.standard_normal(m.X.shape)
     vel = m.velocity()
     vel.loads(wp.array(x, dtype=m.types.vec3))
-    f = vel.buf["elem_f"].numpy()
-    S = vel.buf["elem_area"].numpy()
+    f = vel.forces.outputs["elem_f"].numpy()
+    S = vel.forces.outputs["elem_area"].numpy()
     total = (S[:, None] * f).sum(axis=0)
     np.testing.assert_allclose(total, 0.0, atol=1e-13 * np.abs(S[:, None] * f).sum())

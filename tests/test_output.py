@@ -23,7 +23,7 @@ def test_output_layout_and_reader(tmp_path):
     assert run.D_xy.shape == (6,) and run.status == "completed"
     assert run.scene.membrane.G == m.scene.membrane.G
     np.testing.assert_allclose(run.t, [0, 0.04, 0.08, 0.12, 0.16, 0.2], atol=1e-12)
-    np.testing.assert_allclose(run.frame("x", 0), m.host["X"])
+    np.testing.assert_allclose(run.frame("x", 0), m.X)
 
 
 def test_stopped_run_keeps_good_frames(tmp_path):
@@ -72,3 +72,43 @@ def test_killed_run_keeps_flushed_frames(tmp_path):
     assert run.status == "running"  # never closed
     assert len(run.t) == 5  # frames at steps 0..4
     assert np.isfinite(run.frame("x")).all()
+
+
+def test_every_dataset_is_described_and_scaled(tmp_path):
+    """Every dataset of a run with every output on (two capsules: the per-capsule names too) has units,
+    a description and a dimension scale on each axis; the file states its format version."""
+    from warpcapsule import layout
+    from warpcapsule import scene as sc
+    from warpcapsule import model as mdl
+
+    text = ("[[capsule]]\ngrid = [8, 4]\ncenter = [0.0, 1.6, 0.0]\n[[capsule]]\ngrid = [8, 4]\n"
+            "center = [0.0, -1.6, 0.0]\n[time]\ndt = 0.02\nintegrator = 'rk2'\nt_end = 0.06\n[output]\nevery = 1\n"
+            "fields = true\nstresslet = true\ntank_treading = true\n")
+    m = mdl.Model.from_scene(sc.load(text=text))
+    p = tmp_path / "all.h5"
+    assert simulation.Simulation(m, path=p).run().ok
+    seen = []
+    with h5py.File(p, "r") as f:
+        assert f.attrs["format_version"] == layout.FORMAT_VERSION
+        assert f.attrs["status"] in layout.STATUSES
+
+        def visit(name, obj):
+            if not isinstance(obj, h5py.Dataset):
+                return
+            seen.append(name)
+            assert obj.attrs["units"] and obj.attrs["description"], name
+            for i, dim in enumerate(obj.dims):
+                assert obj.is_scale or len(dim) == 1, (name, i)  # one scale per axis
+                if not obj.is_scale:
+                    assert len(dim[0]) == obj.shape[i], (name, i)
+
+        f.visititems(visit)
+        assert f["frames/x"] == f["checkpoint/x"]  # one dataset, two names
+        # the viewer's cells cover each surface once: their area is the quadrature triangles' weighted area
+        X, cells, tris, w = (f[f"mesh/{k}"][...] for k in ("X", "cells", "triangles", "tri_weight"))
+        from warpcapsule.reference import triangle_areas
+
+        np.testing.assert_allclose(triangle_areas(X, cells).sum(), (w * triangle_areas(X, tris)).sum(), rtol=1e-12)
+        assert cells.shape[0] == 2 * (2 * 16 + 16)  # per 8x4 capsule: 16 quadrilaterals split in two, 16 pole triangles
+    for name in ("frames/trace_T1_1", "frames/marker_angle_0", "diagnostics/Sxy", "checkpoint/u", "mesh/meridians_1"):
+        assert name in seen, name

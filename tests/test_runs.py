@@ -6,15 +6,16 @@ import pytest
 import warp as wp
 
 from helpers import make_model, velocity_at
+from warpcapsule.components import FORCES
 from warpcapsule import laws, simulation, stepper, theory
 from warpcapsule.kernels import advect
 
 
-@pytest.mark.parametrize("forces", ["seed", "energy"])
+@pytest.mark.parametrize("forces", list(FORCES))
 @pytest.mark.parametrize("law", list(laws.LAWS))
 def test_node_velocity_is_u_inf_at_t0(device, forces, law):
     m = make_model(device, **{"capsule.grid": [12, 6], "membrane.forces": forces, "membrane.law": law})
-    X = m.host["X"]
+    X = m.X
     u, _ = velocity_at(m, X)
     u_inf = np.stack([X[:, 1], np.zeros(len(X)), np.zeros(len(X))], axis=1)
     np.testing.assert_allclose(u, u_inf, atol=1e-13)
@@ -85,7 +86,7 @@ def test_every_integrator_runs_at_its_order(name):
 def test_smoothing_filter_removes_sawtooth_and_keeps_smooth_rings():
     m = make_model(**{"capsule.grid": [16, 8]})
     k = advect.build(wp.float64)
-    X = m.host["X"].copy()
+    X = m.X.copy()
     A = m.arrays
     ring = m.mesh.xi_plus >= 0
     saw = X.copy()

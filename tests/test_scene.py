@@ -89,3 +89,23 @@ def test_readme_lists_every_scene_key():
 
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     assert sc.schema_markdown() in readme
+
+
+def test_scenes_pickle_and_compare_equal():
+    """A scene (every section) survives pickle and deepcopy equal, with the same hash: it can travel to
+    a process pool or a distributed worker."""
+    import copy
+    import pickle
+
+    from warpcapsule import cli
+
+    scenes = [sc.default(), sc.load(text="[[capsule]]\ncenter = [-2.0, 0.0, 0.0]\n[[capsule]]\ncenter = [2.0, 0.0, 0.0]\n")]
+    scenes += [sc.load(text=p.read_text()) for p in cli.bundled_scenes().values()]
+    for s in scenes:
+        for again in (pickle.loads(pickle.dumps(s)), copy.deepcopy(s), copy.copy(s)):
+            assert again == s and hash(again) == hash(s)
+            assert again.membrane.G == s.membrane.G and again.to_toml() == s.to_toml()
+    sec = pickle.loads(pickle.dumps(scenes[0].membrane))
+    assert sec == scenes[0].membrane
+    with pytest.raises(AttributeError, match="membrane.nope"):
+        sec.nope

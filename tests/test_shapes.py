@@ -4,15 +4,16 @@ import numpy as np
 import pytest
 
 from helpers import make_model, velocity_at
+from warpcapsule.components import FORCES
 from warpcapsule import diagnostics, relaxation, shapes, simulation, stepper
 
 
 @pytest.mark.parametrize("theta0", [0.0, 0.13 * np.pi, 0.25 * np.pi, 1.0])
-@pytest.mark.parametrize("forces", ["energy", "seed"])
+@pytest.mark.parametrize("forces", list(FORCES))
 def test_spheroid_is_unstressed_at_any_inclination(theta0, forces):
     m = make_model(**{"capsule.grid": [16, 8], "capsule.shape": "spheroid", "capsule.aspect": 2.0,
                       "capsule.theta0": theta0, "membrane.forces": forces})
-    X = m.host["X"]
+    X = m.X
     u, vel = velocity_at(m, X)
     u_inf = np.stack([X[:, 1], 0 * X[:, 1], 0 * X[:, 1]], axis=1)
     np.testing.assert_allclose(u, u_inf, atol=1e-13)  # zero load: the node velocity is u_inf
@@ -28,14 +29,14 @@ def test_equivalent_radius_is_one():
     for shape, kw in (("spheroid", {"capsule.aspect": 2.0}), ("spheroid", {"capsule.aspect": 0.5}),
                       ("table", {"capsule.profile": "evans-fung"})):
         m = make_model(**{"capsule.grid": [16, 8], "capsule.shape": shape, **kw})
-        V, _ = diagnostics.volume_area(m.host["X"], m.mesh.triangles, m.mesh.tri_weight, m.mesh.capsule_tri_start)
+        V, _ = diagnostics.volume_area(m.X, m.mesh.triangles, m.mesh.tri_weight, m.mesh.capsule_tri_start)
         np.testing.assert_allclose(V[0], 4 * np.pi / 3, rtol=1e-12)
 
 
 def test_prolate_major_axis_along_theta0():
     m = make_model(**{"capsule.grid": [16, 8], "capsule.shape": "spheroid", "capsule.aspect": 0.5,
                       "capsule.theta0": 0.3})
-    d = diagnostics.Diagnostics(m)(m.host["X"])
+    d = diagnostics.Diagnostics(m)(m.X)
     np.testing.assert_allclose(d["theta"][0], 0.3, atol=1e-3)
     np.testing.assert_allclose(d["D_xy"][0], 1 / 3, atol=2e-4)
 
@@ -47,7 +48,7 @@ def test_tabulated_sphere_reproduces_sphere():
     base = {"capsule.grid": [12, 6], "time.dt": 0.01, "time.t_end": 0.3, "output.every": 10}
     ms = make_model(**base)
     mt = make_model(**{**base, "capsule.shape": "table", "capsule.profile": prof})
-    np.testing.assert_allclose(mt.host["X"], ms.host["X"], atol=1e-6)
+    np.testing.assert_allclose(mt.X, ms.X, atol=1e-6)
     rs = simulation.Simulation(ms)
     rt = simulation.Simulation(mt)
     rs.run()
@@ -68,7 +69,9 @@ def test_schedule_stops_the_shear_exactly():
     s.run()
     t = s.series("t")
     assert np.any(np.isclose(t, 0.1, atol=1e-14))  # a step lands on the breakpoint
-    assert m.shear_rate(0.05) == 1.0 and m.shear_rate(0.1) == 0.0 and m.shear_rate(0.15) == 0.0
+    assert m.flow.rate(0.05) == 1.0 and m.flow.rate(0.1) == 0.0 and m.flow.rate(0.15) == 0.0
+    # every step sees its own segment's rate (none straddles 0.1): the strain int k dt is 0.1 exactly
+    np.testing.assert_allclose(s.state.strain, 0.1, rtol=0, atol=1e-15)
 
 
 def test_relaxation_time_of_a_slightly_deformed_sphere():

@@ -12,7 +12,7 @@ import warp as wp
 
 from helpers import make_model
 from warpcapsule import reference as ref
-from warpcapsule.kernels import common, single_layer
+from warpcapsule.kernels import common, far_field
 from warpcapsule.stepper import observed_order
 
 OMEGA = np.array([0.3, -0.5, 1.0])
@@ -21,7 +21,7 @@ E_TRACELESS = np.array([[0.2, 0.5, 0.0], [0.5, 0.3, 0.0], [0.0, 0.0, -0.5]])
 
 def sphere_model(N, M, device="cpu", precision="fp64", **kw):
     m = make_model(device, precision, **{"capsule.grid": [N, M], **kw})
-    X = m.host["X"]
+    X = m.X
     return m, X / np.linalg.norm(X, axis=1)[:, None]  # nodes on the unit sphere
 
 
@@ -43,7 +43,7 @@ def identity_errors(N, M, forces="energy", **kw):
             cen /= np.linalg.norm(cen, axis=1)[:, None]
             d = {"const": lambda c: np.tile([1.0, 0.0, 0.0], (len(c), 1)), "rot": lambda c: np.cross(OMEGA, c),
                  "E": lambda c: c @ E_TRACELESS}[name](cen)
-            u = vel.single_layer(xa, d, per_element=True)
+            u = vel.single_layer(xa, d)
         else:
             u = vel.single_layer(xa, dens)
         ex = exact(n)
@@ -61,7 +61,7 @@ def identity_errors(N, M, forces="energy", **kw):
             c = (np.cross(x[v[2]] - x[v[0]], x[v[3]] - x[v[1]]) if len(v) == 4  # mean normal of the quad
                  else np.cross(x[v[1]] - x[v[0]], x[v[2]] - x[v[0]]))
             nn.append(c / np.linalg.norm(c))
-        u = vel.single_layer(xa, np.array(nn), per_element=True)
+        u = vel.single_layer(xa, np.array(nn))
     out["n"] = np.abs(u).max() / (16 * np.pi / 3)
     return out
 
@@ -80,7 +80,8 @@ def test_energy_scheme_single_layer_matches_numpy_twin(device, precision):
         p = pc[t]
         o = [k for k in range(3) if k != p]
         cf[t, p] = 0.75 * dens[m.mesh.triangles[t, p]] + 0.125 * dens[m.mesh.triangles[t, o]].sum(axis=0)
-    r = ref.single_layer(x, m.mesh.triangles, m.mesh.tri_weight, cf, m.host["near_start"], m.host["near"],
+    near = vel.near
+    r = ref.single_layer(x, m.mesh.triangles, m.mesh.tri_weight, cf, near.near_start_host, near.near_host,
                          n_polar=m.scene.numerics.polar_points, near_levels=m.scene.numerics.near_levels)
     tol = 1e-12 if precision == "fp64" else 2e-5
     np.testing.assert_allclose(u, r, atol=tol * np.abs(r).max())
@@ -126,23 +127,23 @@ def test_sphere_identities_fine_grid():
 @pytest.mark.parametrize("precision", ["fp64", "fp32"])
 def test_tiled_far_field_equals_the_simple_loop(device, precision):
     """The GPU's tiled, source-split all-pairs kernel against the one-thread-per-target loop."""
-    from warpcapsule import model as mdl
+    from warpcapsule.components.solve import ExplicitSolve
 
     m, x = sphere_model(16, 8, device, precision)
     rng = np.random.default_rng(5)
     dens = rng.standard_normal(x.shape)
     xa = wp.array(x, dtype=m.types.vec3, device=device)
-    u_loop = mdl.Velocity(m, tiled=False).single_layer(xa, dens)
-    v = mdl.Velocity(m, tiled=True)
-    assert v.far_field.splits > 1  # the 114 targets are few: the sources are split
+    u_loop = ExplicitSolve(m, far_field="direct").single_layer(xa, dens)
+    v = ExplicitSolve(m, far_field="tiled")
+    assert v.far.plan.splits > 1  # the 114 targets are few: the sources are split
     u_tiled = v.single_layer(xa, dens)
     tol = 1e-13 if precision == "fp64" else 1e-5
     np.testing.assert_allclose(u_tiled, u_loop, atol=tol * np.abs(u_loop).max())
 
 
 @pytest.mark.parametrize("precision", ["fp64", "fp32"])
-@pytest.mark.parametrize("per_thread", single_layer.PER_THREAD)
-@pytest.mark.parametrize("rsqrt", single_layer.RSQRT_MODES)
+@pytest.mark.parametrize("per_thread", far_field.PER_THREAD)
+@pytest.mark.parametrize("rsqrt", far_field.RSQRT_MODES)
 def test_far_field_variants_equal_the_simple_loop(device, precision, per_thread, rsqrt):
     """Every variant of the tiled far field (targets per thread, fp64 1/|r| start) against the
     one-thread-per-target loop on random points: 300 targets (not a multiple of the 128-thread
@@ -152,30 +153,30 @@ def test_far_field_variants_equal_the_simple_loop(device, precision, per_thread,
     rng = np.random.default_rng(1)
     n, ns = 300, 1000
     X, S, Q = rng.standard_normal((n, 3)), rng.standard_normal((ns, 3)), rng.standard_normal((ns, 3))
-    k = single_layer.build(scalar)
+    k = far_field.build(scalar)
     tgt = wp.array(X, dtype=vec3, device=device)
     far = wp.zeros(n, dtype=vec3, device=device)
-    single_layer.launch_all_pairs(k, tgt, wp.array(S, dtype=vec3, device=device),
+    far_field.launch_all_pairs(k, tgt, wp.array(S, dtype=vec3, device=device),
                                   wp.array(Q, dtype=vec3, device=device), far)
     u_loop = far.numpy().astype(np.float64)
-    nsp = single_layer.padded(ns)
+    nsp = far_field.padded(ns)
     sx = wp.array(np.vstack([S, np.zeros((nsp - ns, 3))]), dtype=vec3, device=device)
     sq = wp.array(np.vstack([Q, np.zeros((nsp - ns, 3))]), dtype=vec3, device=device)
-    single_layer.launch_pad_sources(k, sx, sq, ns)
-    plan = single_layer.TiledAllPairs(scalar, n, nsp, device, per_thread=per_thread, rsqrt=rsqrt)
+    far_field.launch_pad_sources(k, sx, sq, ns)
+    plan = far_field.TiledAllPairs(scalar, n, nsp, device, per_thread=per_thread, rsqrt=rsqrt)
     assert plan.splits > 1
     plan(tgt, sx, sq, far)
     tol = 4e-15 if precision == "fp64" else 3e-6
     np.testing.assert_allclose(far.numpy(), u_loop, atol=tol * np.abs(u_loop).max())
 
 
-@pytest.mark.parametrize("rsqrt", single_layer.RSQRT_MODES)
+@pytest.mark.parametrize("rsqrt", far_field.RSQRT_MODES)
 def test_far_field_inverse_length_is_fp64_round_off(device, rsqrt):
     """1/|r| of the fp64 far field (an approximate start refined by one third-order step) against
     NumPy over r^2 in [1e-8, 1e13]: within 2 ulp (the exact 1/sqrt on the CPU; measured 2.2e-16)."""
     rng = np.random.default_rng(3)
     d2 = 10.0 ** rng.uniform(-8, 13, 1 << 16)
-    k = single_layer.build_far(wp.float64, 1, rsqrt)
+    k = far_field.build_tiled(wp.float64, 1, rsqrt)
     a = wp.array(d2, dtype=wp.float64, device=device)
     y = wp.zeros_like(a)
     wp.launch(k.inv_len_values, dim=len(d2), inputs=[a, y], device=device)
@@ -184,6 +185,6 @@ def test_far_field_inverse_length_is_fp64_round_off(device, rsqrt):
 
 def test_far_field_options_are_checked():
     with pytest.raises(ValueError, match="per_thread = 3"):
-        single_layer.build_far(wp.float64, 3, "native")
+        far_field.build_tiled(wp.float64, 3, "native")
     with pytest.raises(ValueError, match="rsqrt = 'exact'"):
-        single_layer.build_far(wp.float64, 1, "exact")
+        far_field.build_tiled(wp.float64, 1, "exact")

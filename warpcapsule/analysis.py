@@ -36,9 +36,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import warp as wp
 
 from . import diagnostics as dg
+from .components.forces import SeedTensions
 from .kernels import membrane
 from .reference import triangle_areas
 
@@ -46,29 +46,10 @@ SIGMA_S = 10.0 / 3.0 * math.pi  # rigid-sphere stresslet Sigma^S_xy / (mu a^3 k)
 
 
 def trace_interpolation(x: np.ndarray, meridians: np.ndarray, z0: float):
-    """Per meridian, the cubic (4-node) interpolation weights of the crossing of z = z0.
-
-    Returns (nodes (N, 4), weights (N, 4), points (N, 3)): a nodal field f is f[nodes] @ weights."""
-    N, Mp1 = meridians.shape
-    s = np.arange(Mp1, dtype=np.float64)
-    nodes = np.zeros((N, 4), np.int64)
-    w = np.zeros((N, 4))
-    for j in range(N):
-        p = x[meridians[j]]
-        z = p[:, 2] - z0
-        sg = np.sign(z)
-        idx = np.nonzero(sg[:-1] * sg[1:] <= 0)[0]
-        k = int(idx[len(idx) // 2]) if idx.size else int(np.argmin(np.abs(z)))
-        lo = min(max(k - 1, 0), Mp1 - 4)
-        sl = s[lo:lo + 4]
-        r = dg._cubic_root(sl, p[lo:lo + 4, 2], z0)
-        # Lagrange weights at r
-        for a in range(4):
-            others = [sl[b] for b in range(4) if b != a]
-            w[j, a] = np.prod([(r - o) / (sl[a] - o) for o in others])
-        nodes[j] = meridians[j][lo:lo + 4]
-    pts = np.einsum("na,nad->nd", w, x[nodes])
-    return nodes, w, pts
+    """(nodes (N, 4), weights (N, 4), points (N, 3)) of the trace z = z0 (diagnostics.trace_crossings):
+    a nodal field f on the trace is f[nodes] @ weights."""
+    nodes, w = dg.trace_crossings(x, meridians, z0)
+    return nodes, w, np.einsum("na,nad->nd", w, x[nodes])
 
 
 def trace_geometry(pts: np.ndarray):
@@ -89,85 +70,59 @@ def trace_geometry(pts: np.ndarray):
 
 
 class TriangleTensions:
-    """Cauchy tensions (2.10), normals and principal stretches of the triangles of the energy scheme
-    (the refined grid's if numerics.membrane_refine), on the device; nodal area averages on the host."""
+    """Cauchy tensions (2.10), normals and principal stretches of the triangles the energy forces sum
+    their energy over (EnergyForces.energy: the refined grid's with numerics.membrane_refine), on the
+    device; nodal area averages on the host."""
 
     def __init__(self, sim):
         m = sim.model
-        self.model, self.vel = m, sim.velocity
-        A = m.arrays
-        self.fine = "fine_tris" in A
-        self.tris = A["fine_tris"] if self.fine else A["tris"]
-        self.tri_ref = A["fine_tri_ref"] if self.fine else A["tri_ref"]
-        self.tri_capsule = A["fine_tri_capsule"] if self.fine else A["tri_capsule"]
-        h = m.host["fine"] if self.fine else None
-        self.weight = h["tri_weight"] if self.fine else m.mesh.tri_weight
-        self.cap = h["tri_capsule"] if self.fine else m.host["tri_capsule"]
-        self.tris_host = self.tris.numpy()
-        n_nodes = h["X"].shape[0] if self.fine else m.n_nodes
-        self.node_of = h["coarse_to_fine"] if self.fine else np.arange(m.n_nodes)
-        self.n_nodes = n_nodes
-        nt = self.tris.shape[0]
+        self.model = m
+        self.forces = sim.velocity.forces
+        e = self.energy = self.forces.energy
+        nt = e.tris.shape[0]
         T = m.types
         self.k = membrane.build(m.scalar)
-        self.T = wp.zeros(nt, dtype=T.mat33, device=m.device)
-        self.n = wp.zeros(nt, dtype=T.vec3, device=m.device)
-        self.st = wp.zeros(nt, dtype=T.vec2, device=m.device)
-
-    def positions(self, sim):
-        b = self.vel.buf
-        return b["x_fine"] if self.fine else sim.state.x
+        self.T = m.zeros(T.mat33, nt)
+        self.n = m.zeros(T.vec3, nt)
+        self.st = m.zeros(T.vec2, nt)
 
     def triangles(self, sim):
         """(T (nt,3,3), stretches (nt,2), weighted current areas (nt,), positions) at the last evaluation."""
-        xw = self.positions(sim)
-        A = self.model.arrays
-        membrane.launch_triangle_tensions(self.k, xw, self.tris, self.tri_ref, self.tri_capsule, A["cap_law"],
-                                          A["cap_p"], self.T, self.n, self.st)
+        e, A = self.energy, self.model.arrays
+        xw = self.forces.positions(sim.state.x)
+        membrane.launch_triangle_tensions(self.k, xw, e.tris, e.tri_ref, e.tri_capsule, A["cap_law"], A["cap_p"],
+                                          self.T, self.n, self.st)
         xf = xw.numpy().astype(np.float64)
-        S = self.weight * triangle_areas(xf, self.tris_host)
+        S = e.tri_weight * triangle_areas(xf, e.tris_host)
         return self.T.numpy().astype(np.float64), self.st.numpy().astype(np.float64), S, xf
 
     def nodal(self, sim):
         """Area-averaged T, normal and stretches at the (coarse) nodes."""
         Tt, st, S, xf = self.triangles(sim)
-        n_acc = np.zeros((self.n_nodes, 3, 3))
-        s_acc = np.zeros((self.n_nodes, 2))
-        a_acc = np.zeros(self.n_nodes)
+        e = self.energy
+        n_acc = np.zeros((e.n_nodes, 3, 3))
+        s_acc = np.zeros((e.n_nodes, 2))
+        a_acc = np.zeros(e.n_nodes)
         for k in range(3):
-            np.add.at(n_acc, self.tris_host[:, k], S[:, None, None] * Tt)
-            np.add.at(s_acc, self.tris_host[:, k], S[:, None] * st)
-            np.add.at(a_acc, self.tris_host[:, k], S)
-        sel = self.node_of
-        Tn = n_acc[sel] / a_acc[sel, None, None]
-        stn = s_acc[sel] / a_acc[sel, None]
-        return Tn, stn
+            np.add.at(n_acc, e.tris_host[:, k], S[:, None, None] * Tt)
+            np.add.at(s_acc, e.tris_host[:, k], S[:, None] * st)
+            np.add.at(a_acc, e.tris_host[:, k], S)
+        sel = e.coarse_to_fine
+        return n_acc[sel] / a_acc[sel, None, None], s_acc[sel] / a_acc[sel, None]
 
 
 class MembraneFields:
     name = "fields"
 
     def __init__(self, sim):
-        m = sim.model
-        T = m.types
-        n = m.n_nodes
-        d = m.device
-        self.k = membrane.build(m.scalar)
-        self.T = wp.zeros(n, dtype=T.mat33, device=d)
-        self.n = wp.zeros(n, dtype=T.vec3, device=d)
-        self.st = wp.zeros(n, dtype=T.vec2, device=d)
-        self.model = m
-        self.tri = TriangleTensions(sim) if sim.velocity.forces == "energy" else None
+        self.seed = SeedTensions(sim.model)
+        self.tri = TriangleTensions(sim) if hasattr(sim.velocity.forces, "energy") else None
 
     def node_tensions(self, x_wp):
         """The seed's central-difference nodal tensions, normals and stretches."""
-        A = self.model.arrays
-        membrane.launch_node_tensions_seed(self.k, x_wp, A["minv"], A["xi_p"], A["xi_m"], A["eta_p"], A["eta_m"],
-                                           A["node_capsule"], A["cap_law"], A["cap_p"], self.T, self.n, self.st)
-        membrane.launch_pole_tensions_seed(self.k, x_wp, A["pole"], A["ring1"], A["ring2"], A["ring_n"],
-                                           A["pole_sign"], self.T, self.n, self.st)
-        return (self.T.numpy().astype(np.float64), self.n.numpy().astype(np.float64),
-                self.st.numpy().astype(np.float64))
+        self.seed.evaluate(x_wp)
+        o = self.seed.outputs
+        return tuple(o[k].numpy().astype(np.float64) for k in ("node_T", "node_n", "node_stretch"))
 
     def scheme_tensions(self, sim):
         """Nodal tensions, normals and stretches of the scheme that moves the capsule."""
@@ -213,17 +168,14 @@ class ParticleStress:
     name = "stresslet"
 
     def __init__(self, sim):
-        self.model = sim.model
-        m = sim.model
-        self.k = membrane.build(m.scalar)
-        vel = sim.velocity
-        self.vel = vel
-        if vel.forces == "energy":
+        m = self.model = sim.model
+        self.vel = sim.velocity
+        if hasattr(self.vel.forces, "energy"):  # forces from a discrete energy (its triangles' tensions)
             self.tri = TriangleTensions(sim)
             # the sources' capsule: that of the edge's first node
             self.src_capsule = m.mesh.node_capsule[m.mesh.edges[:, 0]]
         else:
-            self.fields = MembraneFields(sim)
+            self.seed = SeedTensions(m)
 
     def tensors(self, sim, x):
         """(Sigma_A, Sigma_B) per capsule, (n_caps, 3, 3), from the last velocity evaluation at x."""
@@ -231,22 +183,23 @@ class ParticleStress:
         nc = m.mesh.n_capsules
         SA = np.zeros((nc, 3, 3))
         SB = np.zeros((nc, 3, 3))
-        b = self.vel.buf
-        if self.vel.forces == "energy":
-            ns = self.vel.n_src
-            q = b["src_q"].numpy()[:ns].astype(np.float64)
-            xs = b["src_x"].numpy()[:ns].astype(np.float64)
+        far, forces = self.vel.far, self.vel.forces
+        if hasattr(forces, "energy"):
+            ns = far.n_src
+            q = far.outputs["src_q"].numpy()[:ns].astype(np.float64)
+            xs = far.outputs["src_x"].numpy()[:ns].astype(np.float64)
             np.add.at(SA, self.src_capsule, np.einsum("si,sj->sij", q, xs))
             Tt, _, S, _ = self.tri.triangles(sim)
-            np.add.at(SB, self.tri.cap, S[:, None, None] * Tt)
+            np.add.at(SB, self.tri.energy.tri_capsule_host, S[:, None, None] * Tt)
         else:
-            ef = b["elem_f"].numpy().astype(np.float64)
-            ea = b["elem_area"].numpy().astype(np.float64)
+            ef = forces.outputs["elem_f"].numpy().astype(np.float64)
+            ea = forces.outputs["elem_area"].numpy().astype(np.float64)
             el = m.mesh.elements
             cen = np.array([x[[v for v in e if v >= 0]].mean(axis=0) for e in el])
             ecap = m.mesh.node_capsule[el[:, 0]]
             np.add.at(SA, ecap, (ea[:, None, None]) * np.einsum("ei,ej->eij", ef, cen))
-            Tn, _, _ = self.fields.node_tensions(sim.state.x)
+            self.seed.evaluate(sim.state.x)
+            Tn = self.seed.outputs["node_T"].numpy().astype(np.float64)
             tris = m.mesh.triangles
             St = m.mesh.tri_weight * triangle_areas(x, tris)
             An = np.zeros(m.n_nodes)

@@ -1,6 +1,7 @@
 """Command line: `warpcapsule run SCENE -o OUT.h5`, and the report/analysis commands.
 
     warpcapsule run [SCENE] -o OUT.h5 [--device cpu|cuda:0] [--precision fp64|fp32] [--set membrane.G=0.1 ...]
+    warpcapsule resume OUT.h5 [--t-end T]  continue a run in its file from its last checkpoint
     warpcapsule check SCENE            validate a scene and print it with every default filled in
     warpcapsule stability SCENE        eigenvalues of the velocity linearised about the unstressed shape
     warpcapsule report OUT.h5          figures and a markdown summary of a run
@@ -59,21 +60,45 @@ def cmd_run(args) -> int:
           f"dt = {scene.time.dt}, t_end = {scene.time.t_end:g}, {scene.time.integrator}, device {args.device}, "
           f"{args.precision}")
     s = sim.Simulation(model, path=args.output, progress=not args.quiet, meta={"scene_path": str(path)})
-    r = s.run()
+    return _finish(s, args.output)
+
+
+def _finish(s, output) -> int:
+    """Run a simulation to its end and report: exit 0 completed, 3 stopped, 130 interrupted, 1 failed."""
+    try:
+        r = s.run()
+    except KeyboardInterrupt:
+        print(f"\ninterrupted at step {s.state.step}, kt = {s.state.t:.4g}"
+              + (f"; {output} keeps every frame written (continue with: warpcapsule resume {output})" if output
+                 else ""), file=sys.stderr)
+        return 130
+    except Exception as e:  # recorded in the file as "failed"; the message, not a traceback
+        print(f"failed at step {s.state.step}, kt = {s.state.t:.4g}: {type(e).__name__}: {e}", file=sys.stderr)
+        return 1
     d = r.final
     print(f"{r.status}: {r.steps} steps to kt = {r.t:.4g} in {r.wall_time:.1f} s "
           f"({r.wall_time / max(r.steps, 1) * 1e3:.2f} ms/step)")
-    for c in range(model.mesh.n_capsules):
-        tag = f"capsule {c}: " if model.mesh.n_capsules > 1 else ""
+    nc = s.model.n_capsules
+    for c in range(nc):
+        tag = f"capsule {c}: " if nc > 1 else ""
         if d:
             print(f"{tag}D_xy = {d['D_xy'][c]:.4f}, theta = {d['theta'][c] / 3.141592653589793:.4f} pi, "
                   f"volume = {d['volume'][c]:.5f}, area = {d['area'][c]:.5f}")
-    if args.output:
-        print(f"wrote {args.output} ({r.frames} frames)")
+    if output:
+        print(f"wrote {output} ({r.frames} frames)")
     if not r.ok:
         print(f"stopped: {r.reason}", file=sys.stderr)
         return 3
     return 0
+
+
+def cmd_resume(args) -> int:
+    from . import simulation as sim
+
+    s = sim.Simulation.resume(args.run, t_end=args.t_end, device=args.device, progress=not args.quiet)
+    print(f"warpcapsule resume {args.run}: from step {s.state.step}, kt = {s.state.t:.6g} to "
+          f"kt = {s.scene.time.t_end:g} on {s.model.device}, {s.model.precision}")
+    return _finish(s, args.run)
 
 
 def cmd_check(args) -> int:
@@ -176,6 +201,13 @@ def main(argv=None) -> int:
     q.add_argument("--precision", default="fp64", choices=["fp64", "fp32"])
     q.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     q.set_defaults(func=cmd_run)
+
+    q = sub.add_parser("resume", help="continue a run in its file from its last complete checkpoint")
+    q.add_argument("run", help="OUT.h5 of a run (completed, stopped, interrupted or killed)")
+    q.add_argument("--t-end", type=float, default=None, help="final kt (extends a completed run)")
+    q.add_argument("--device", default=None, help="Warp device (default: the run's own)")
+    q.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    q.set_defaults(func=cmd_resume)
 
     q = sub.add_parser("check", help="validate a scene and print it in full")
     scene_args(q, device=False)

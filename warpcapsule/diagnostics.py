@@ -36,29 +36,42 @@ def _cubic_root(s, z, z0):
     return r
 
 
-def trace_points(x: np.ndarray, meridian_nodes: np.ndarray, z0: float) -> np.ndarray:
-    """(N, 3) points where each meridian crosses the plane z = z0 (cubic interpolation along it)."""
+def trace_crossings(x: np.ndarray, meridian_nodes: np.ndarray, z0: float):
+    """Where each meridian crosses the plane z = z0, as cubic (4-node Lagrange) interpolation weights
+    along it: (nodes (N, 4), weights (N, 4)), so a nodal field f on the trace is
+    einsum("na,na...->n...", weights, f[nodes]). The crossing is the root of the cubic through the
+    four nodes around the sign change of z - z0; a meridian that does not cross (a degenerate shape)
+    gives its closest node."""
     N, Mp1 = meridian_nodes.shape
-    out = np.zeros((N, 3))
     s = np.arange(Mp1, dtype=np.float64)
+    nodes = np.zeros((N, 4), np.int64)
+    w = np.zeros((N, 4))
     for j in range(N):
         p = x[meridian_nodes[j]]
         z = p[:, 2] - z0
         sgn = np.sign(z)
         idx = np.nonzero(sgn[:-1] * sgn[1:] <= 0)[0]
-        if idx.size == 0:  # the trace does not cross (a degenerate shape): closest node
+        if idx.size == 0:
             k = int(np.argmin(np.abs(z)))
-            out[j] = p[k]
+            lo = min(max(k - 1, 0), Mp1 - 4)
+            nodes[j] = meridian_nodes[j][lo:lo + 4]
+            w[j, k - lo] = 1.0
             continue
         k = int(idx[len(idx) // 2])
         lo = min(max(k - 1, 0), Mp1 - 4)
         sl = s[lo:lo + 4]
         r = _cubic_root(sl, p[lo:lo + 4, 2], z0)
-        # evaluate x, y by the same cubic
-        for d in range(2):
-            out[j, d] = np.polyval(np.polyfit(sl, p[lo:lo + 4, d], 3), r)
-        out[j, 2] = z0
-    return out
+        for a in range(4):
+            others = [sl[b] for b in range(4) if b != a]
+            w[j, a] = np.prod([(r - o) / (sl[a] - o) for o in others])
+        nodes[j] = meridian_nodes[j][lo:lo + 4]
+    return nodes, w
+
+
+def trace_points(x: np.ndarray, meridian_nodes: np.ndarray, z0: float) -> np.ndarray:
+    """(N, 3) points where each meridian crosses the plane z = z0 (`trace_crossings`)."""
+    nodes, w = trace_crossings(x, meridian_nodes, z0)
+    return np.einsum("na,nad->nd", w, x[nodes])
 
 
 def trace_spline(pts: np.ndarray):

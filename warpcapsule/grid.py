@@ -254,6 +254,12 @@ class Mesh:
     def n_capsules(self) -> int:
         return len(self.grids)
 
+    @property
+    def cells(self) -> np.ndarray:
+        """A triangulation that covers each surface once (split A of every quadrilateral and the pole
+        triangles), for viewers; the quadrature uses `triangles` (both splits, weights 1/2)."""
+        return self.triangles[self.tri_split != 1]
+
     def build_tables(self):
         self.edges, self.tri_edge, self.edge_tri_start, self.edge_tri = triangle_edges(self.triangles)
         self.node_tri_start, self.node_tri = node_triangles(self.n_nodes, self.triangles)

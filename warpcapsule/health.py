@@ -62,20 +62,15 @@ class HealthMonitor:
         e1, e2 = X[tris[:, 1]] - X[tris[:, 0]], X[tris[:, 2]] - X[tris[:, 0]]
         S0 = triangle_areas(X, tris)
         emax = np.max([np.sum(e1 * e1, 1), np.sum((e2 - e1) ** 2, 1), np.sum(e2 * e2, 1)], axis=0)
-        T = model.types
-        d = model.device
-        s = model.scalar
-        ints = lambda a: wp.array(np.ascontiguousarray(a, dtype=np.int32), dtype=wp.int32, device=d)  # noqa: E731
+        T, s, m = model.types, model.scalar, model
         self.k = hk.build(s)
         self.k_adv = advect.build(s)
         ls, ln, lc = loops(mesh)
-        self.arr = dict(S0=wp.array(S0, dtype=s, device=d), aspect0=wp.array(emax / S0, dtype=s, device=d),
-                        loop_start=ints(ls), loop_nodes=ints(ln), loop_capsule=ints(lc),
-                        n_node=wp.zeros(model.n_nodes, dtype=T.vec3, device=d),
-                        nonfinite=wp.zeros(mesh.n_capsules, dtype=wp.int32, device=d),
-                        hf=wp.zeros((mesh.n_capsules, 3), dtype=s, device=d),
-                        nyq=wp.zeros(mesh.n_capsules, dtype=s, device=d),
-                        vol=wp.zeros(mesh.n_capsules, dtype=s, device=d))
+        nc = mesh.n_capsules
+        self.arr = dict(S0=m.scalars(S0), aspect0=m.scalars(emax / S0), loop_start=m.ints(ls), loop_nodes=m.ints(ln),
+                        loop_capsule=m.ints(lc), n_node=m.zeros(T.vec3, model.n_nodes),
+                        nonfinite=m.zeros(wp.int32, nc), hf=m.zeros(s, (nc, 3)), nyq=m.zeros(s, nc),
+                        vol=m.zeros(s, nc))
         self.V0 = dg.volume_area(X, tris, mesh.tri_weight, mesh.capsule_tri_start)[0]
         self.last = {}
 

@@ -3,9 +3,11 @@
 Units (seed §4): lengths in the capsule's equivalent radius a, time in 1/k (k the shear rate),
 velocities in a k, tensions in mu k a. The dimensionless shear rate is G = mu k a / (E h).
 
-Every key is listed in SCHEMA with its default, its allowed values and a line of documentation (the
-README's table is generated from it). Validation happens here, before any work: an unknown key or a
-value out of range stops with one message naming the field and what is allowed.
+Every key is listed in warpcapsule/schema.py (SCHEMA) with its default, its allowed values and a
+line of documentation (the README's table is generated from it). Validation happens here, before
+any work: an unknown key or a value out of range stops with one message naming the field and what
+is allowed. A Scene and its sections are immutable, hashable, comparable and picklable (so a scene
+can travel to a process pool or a distributed worker).
 """
 
 from __future__ import annotations
@@ -17,158 +19,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from . import laws
+from .errors import SceneError
+from .schema import SCHEMA, Key, parse_grids, schema_markdown
 
-
-class SceneError(ValueError):
-    """A scene that cannot run; the message names the field and the allowed values."""
-
-
-@dataclass(frozen=True)
-class Key:
-    default: Any
-    kind: type | tuple
-    doc: str
-    choices: tuple | None = None
-    check: Any = None  # callable(value) -> error text or None
-
-
-def _positive(v):
-    return None if v > 0 else "must be > 0"
-
-
-def _dt(v):
-    if isinstance(v, str):
-        return None if v == "auto" else 'must be a number > 0 or "auto"'
-    return _positive(v)
-
-
-def _grid(v):
-    if len(v) != 2 or not all(isinstance(k, int) and not isinstance(k, bool) for k in v):
-        return "must be [N, M], two integers"
-    N, M = v
-    if N < 4 or M < 3:
-        return "must be [N, M] with N >= 4 azimuthal and M >= 3 meridional intervals"
-    if N > 4096 or M > 2048:
-        return "must have N <= 4096 and M <= 2048"
-    return None
-
-
-def parse_grids(text: str, field: str = "--grids") -> list:
-    """Grids written NxM, comma-separated ("16x8,24x12"), as [(N, M), ...], each checked as capsule.grid
-    is; a bad one raises SceneError naming `field`."""
-    out = []
-    for g in text.split(","):
-        parts = g.strip().split("x")
-        try:
-            v = [int(p) for p in parts]
-        except ValueError:
-            v = []
-        err = _grid(v) if len(parts) == 2 and v else "must be written NxM, two integers (e.g. 16x8)"
-        if err:
-            raise SceneError(f"{field} = {g!r}: {err}")
-        out.append(tuple(v))
-    return out
-
-
-def _vec3(v):
-    if len(v) != 3 or not all(isinstance(k, (int, float)) and not isinstance(k, bool) for k in v):
-        return "must be a list of 3 numbers"
-    return None
-
-
-def _schedule(v):
-    if not isinstance(v, list) or not v:
-        return "must be a list of [t, rate] pairs"
-    last = -math.inf
-    for p in v:
-        if not (isinstance(p, list) and len(p) == 2 and all(isinstance(k, (int, float)) for k in p)):
-            return "must be a list of [t, rate] pairs of numbers"
-        if p[0] <= last:
-            return "times must increase"
-        last = p[0]
-    if v[0][0] != 0:
-        return "must start at t = 0"
-    return None
-
-
-NUM = (int, float)
-
-SCHEMA: dict[str, dict[str, Key]] = {
-    "capsule": {
-        "shape": Key("sphere", str, "unstressed shape", ("sphere", "spheroid", "table")),
-        "grid": Key([16, 8], list, "[N, M]: N azimuthal, M meridional intervals (seed §3)", check=_grid),
-        "aspect": Key(1.0, NUM, "spheroid: b/c of the generating ellipse (> 1 oblate, < 1 prolate)", check=_positive),
-        "theta0": Key(0.0, NUM, "initial inclination of the major axis of the xy-trace to x (radians)"),
-        "axis": Key("in-plane", str, "shape symmetry axis: in the shear plane, or along the vorticity (z)",
-                    ("in-plane", "vorticity")),
-        "profile": Key("", (str, dict), 'table: "evans-fung", a CSV file of r,z rows, or {r = [...], z = [...]}'),
-        "center": Key([0.0, 0.0, 0.0], list, "centre of the capsule", check=_vec3),
-    },
-    "membrane": {
-        "law": Key("seed", str, "strain-energy function", tuple(laws.LAWS)),
-        "G": Key(0.05, NUM, "dimensionless shear rate mu k a / (E h)", check=_positive),
-        "C": Key(1.0, NUM, "skalak: area-dilation constant C/B", check=_positive),
-        "forces": Key("energy", str, 'membrane-force discretisation: "energy" (stable, default) or "seed" (the paper\'s)',
-                      ("energy", "seed")),
-    },
-    "flow": {
-        "viscosity_ratio": Key(1.0, NUM, "lambda = inner / outer viscosity (only 1 is supported)",
-                               check=lambda v: None if v == 1 else "only 1.0 is supported"),
-        "type": Key("shear", str, "incident flow: u = k (y, 0, 0)", ("shear",)),
-        "schedule": Key([[0.0, 1.0]], list, "shear rate k(t)/k as [[t0, r0], [t1, r1], ...], piecewise constant",
-                        check=_schedule),
-    },
-    "time": {
-        "dt": Key("auto", (int, float, str), 'time step k dt, or "auto": adaptive (embedded error estimate, '
-                  'capped at the explicit stability estimate)', check=_dt),
-        "t_end": Key(2.0, NUM, "final time k t", check=_positive),
-        "integrator": Key("rk23", str, "explicit integrator: euler, rk2, rk3, rk4, rk23 (adaptive)", None),  # registry
-        "tol": Key(1e-5, NUM, 'dt = "auto": largest local error of a step in node position (units of a)',
-                   check=_positive),
-        "dt_max": Key(0.05, NUM, 'dt = "auto": largest step', check=_positive),
-    },
-    "numerics": {
-        "near_rings": Key(2, int, "element rings around a target that get the refined rule (energy forces)",
-                          (0, 1, 2, 3)),
-        "near_levels": Key(1, int, "subdivision levels of the refined rule (4^L sub-triangles)", (0, 1, 2, 3)),
-        "polar_points": Key(6, int, "Gauss-Legendre points of the polar rule (seed: 4 or 6)",
-                            check=lambda v: None if 2 <= v <= 32 else "must be in 2..32"),
-        "membrane_refine": Key(1, int, "energy forces: sum the membrane energy on a grid refined this many times by "
-                               "four-point interpolation (0: the grid itself)", (0, 1)),
-        "load": Key("lumped", str, "energy forces: load density from the nodal forces, lumped (F/A) or consistent (M^-1 F)",
-                    ("lumped", "consistent")),
-        "mass_iterations": Key(40, int, "Chebyshev iterations of the consistent load solve",
-                               check=lambda v: None if 1 <= v <= 200 else "must be in 1..200"),
-        "volume_correction": Key("auto", str, "project the velocity on dV/dt = 0 per capsule (auto: on for energy "
-                                 "forces, off for the seed's)", ("auto", "on", "off")),
-        "cuda_graph": Key(True, bool, "fixed steps on a GPU: capture a step as a CUDA graph and replay it"),
-        "smoothing": Key(False, bool, "seed's five-point smoothing along xi-lines after each step"),
-        "smoothing_every": Key(1, int, "steps between smoothings (the filter shrinks an N-node ring by "
-                               "(1 - cos(2 pi/N))^2 / 8 each time)", check=lambda v: None if v >= 1 else "must be >= 1"),
-    },
-    "checks": {
-        "every": Key(1, int, "steps between health checks", check=lambda v: None if v >= 1 else "must be >= 1"),
-        "sawtooth": Key(0.05, NUM, "fatal grid-scale oscillation (Nyquist mode / loop size)", check=_positive),
-        "min_area": Key(0.01, NUM, "fatal: a triangle's area below this fraction of its unstressed area", check=_positive),
-        "normal_angle": Key(75.0, NUM, "fatal: degrees between a triangle's normal and its nodes' normals "
-                            "(unresolved curvature; 90 = folded)", check=lambda v: None if 0 < v < 90 else "must be in (0, 90)"),
-        "aspect_growth": Key(100.0, NUM, "fatal: growth of a triangle's aspect ratio over the unstressed one",
-                             check=lambda v: None if v > 1 else "must be > 1"),
-        "volume": Key(0.02, NUM, "fatal |V/V0 - 1|", check=_positive),
-        "steady_window": Key(2.0, NUM, "kt window of the steady-state detector", check=_positive),
-        "steady_tol": Key(2e-3, NUM, "D_xy settled within this over the window", check=_positive),
-        "steady_theta": Key(0.02, NUM, "theta settled within this (radians) over the window", check=_positive),
-        "stop_when_steady": Key(False, bool, "end the run once every capsule is steady"),
-    },
-    "output": {
-        "every": Key(10, int, "steps between frames", check=lambda v: None if v >= 1 else "must be >= 1"),
-        "frames": Key(True, bool, "write node positions /frames/x each frame"),
-        "fields": Key(False, bool, "membrane fields each frame: principal tensions, thickness; along the xy-trace (Fig. 9)"),
-        "stresslet": Key(False, bool, "particle stress tensor (2.15) each frame, two ways; Sigma_xy, N1, N2 (Fig. 11)"),
-        "tank_treading": Key(False, bool, "tank-treading markers on the xy-trace; reduced period T'"),
-    },
-}
+__all__ = ["Scene", "Section", "SceneError", "SCHEMA", "Key", "load", "from_dict", "default", "dumps",
+           "parse_grids", "parse_overrides", "schema_markdown"]
 
 
 def _toml_value(v) -> str:
@@ -253,15 +108,23 @@ class Scene:
 
 
 class Section:
+    """One validated [section] of a scene: `section.key` or `section["key"]`; frozen."""
+
     def __init__(self, name, values):
         object.__setattr__(self, "_name", name)
         object.__setattr__(self, "_values", dict(values))
 
     def __getattr__(self, k):
+        if k.startswith("__") or k in ("_name", "_values"):
+            # never look these up in _values: copy and pickle probe them before __init__ has run
+            raise AttributeError(k)
         try:
             return self._values[k]
         except KeyError:
             raise AttributeError(f"{self._name}.{k}") from None
+
+    def __reduce__(self):
+        return (Section, (self._name, self._values))
 
     def __getitem__(self, k):
         return self._values[k]
@@ -348,14 +211,11 @@ def from_dict(d: dict, source: str = "") -> Scene:
         adaptive = [k for k, v in stepper.INTEGRATORS.items() if v.adaptive]
         raise SceneError(f'time.dt = "auto": needs an adaptive time.integrator ({", ".join(map(repr, adaptive))}), '
                          f"not {sc['time'].integrator!r}; or give time.dt a number")
-    if sc["membrane"].forces == "energy" and sc["numerics"].membrane_refine:
-        for i, c in enumerate(caps):
-            if c.grid[0] % 2:
-                tag = "capsule" if len(caps) == 1 else f"capsule[{i}]"
-                raise SceneError(f"{tag}.grid = {list(c.grid)!r}: N must be even with numerics.membrane_refine = 1 "
-                                 "(the refinement crosses the poles onto the opposite meridian); or set it to 0")
-    if sc["membrane"].forces == "seed" and len(caps) > 1:
-        raise SceneError('membrane.forces = "seed": one capsule only; use "energy" for several')
+    from .components import FORCES
+
+    err = FORCES.get(sc["membrane"].forces).check_scene(caps, sc)
+    if err:
+        raise SceneError(err)
     return Scene(capsules=caps, source=source, **sc)
 
 
@@ -412,13 +272,3 @@ def load(path: str | Path | None = None, overrides: dict | None = None, text: st
 
 def default() -> Scene:
     return from_dict({})
-
-
-def schema_markdown() -> str:
-    """The table of keys for the README."""
-    rows = ["| key | default | allowed | meaning |", "| --- | --- | --- | --- |"]
-    for sec, keys in SCHEMA.items():
-        for k, spec in keys.items():
-            allowed = ", ".join(f"`{c}`" for c in spec.choices) if spec.choices else ""
-            rows.append(f"| `{sec}.{k}` | `{spec.default!r}` | {allowed} | {spec.doc} |")
-    return "\n".join(rows)

@@ -1,20 +1,24 @@
-"""The run loop: a model, a stepper, scheduled writers and checks (in the manner of Oceananigans).
+"""The run loop: a model, a state, a stepper, scheduled frames and checks (in the manner of Oceananigans).
 
     sim = Simulation(model, path="out.h5", progress=True)
     result = sim.run()
+    sim = Simulation.resume("out.h5", t_end=4.0)      continue a run in its own file; result = sim.run()
 
-Every `output.every` steps a frame is taken: diagnostics, node positions (if asked) and the fields the
-scene asks for, flushed to HDF5. Every `checks.every` steps the health checks run (warpcapsule/health.py);
-the first fatal one stops the run with its reason, the step and the time, keeping every good frame
-(status "stopped" in the file). At the end the steady-state detector classifies each capsule
-(outcome: steady / elongating / unsettled).
+Frames (output.every steps, or every output.interval of kt, stepped onto exactly as the flow
+schedule's breakpoints are): diagnostics, node positions (if asked), the fields the scene asks for
+and a checkpoint of the full State, flushed to HDF5. Health checks run every checks.every steps and
+at every frame and the last step; the first fatal one stops the run with its reason, the step and the
+time, keeping every good frame (status "stopped"). Ctrl-C ends it "interrupted", any other exception
+"failed" with its reason. At the end the steady-state detector classifies each capsule (outcome:
+steady / periodic / elongating / unsettled).
 
-Time steps: a number gives fixed steps (the last step of each segment of the flow schedule shortened
-to land on the breakpoint). time.dt = "auto" steps adaptively with the integrator's embedded error
-estimate (Bogacki-Shampine rk23): a step is accepted when the largest local error of a node
-position is below time.tol, the next step is 0.9 (tol/err)^(1/3) times this one (between 0.2 and
-5 times), and no step exceeds time.dt_max or the estimate of the explicit stability limit
-(stepper.explicit_dt_limit); every accepted dt goes to /diagnostics/dt.
+Time steps: a number gives fixed steps, counted from the start of each segment between breakpoints
+and frame times (the last step of a segment shortened to land on its end), so a resumed run takes
+the same steps as one never stopped. time.dt = "auto" steps adaptively with the integrator's
+embedded error estimate (Bogacki-Shampine rk23): a step is accepted when the largest local error of
+a node position is below time.tol, the next step is 0.9 (tol/err)^(1/3) times this one (between 0.2
+and 5 times), and no step exceeds time.dt_max or 0.9 times the estimate of the explicit stability
+limit (stepper.explicit_dt_limit); the proposed step is the State's `h`.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from __future__ import annotations
 import time as _time
 from dataclasses import dataclass, field
 
+import h5py
 import numpy as np
 import warp as wp
 
@@ -29,14 +34,18 @@ from . import analysis as an
 from . import diagnostics as dg
 from . import health
 from . import stepper as stp
+from .errors import SceneError
 from .health import StopRun
 from .kernels import advect
 from .output import H5Writer
+from .state import State
+
+HISTORY = ("t", "D_xy", "theta", "volume", "area", "umax", "sawtooth")
 
 
 @dataclass
 class RunResult:
-    status: str  # "completed" or "stopped"
+    status: str  # layout.STATUSES
     reason: str
     steps: int
     t: float
@@ -44,7 +53,7 @@ class RunResult:
     evaluations: int
     final: dict = field(default_factory=dict)
     frames: int = 0
-    dt_history: list = field(default_factory=list)
+    dt_history: list = field(default_factory=list)  # the steps taken by this call of run()
     rejections: int = 0
     outcome: list = field(default_factory=list)
 
@@ -75,71 +84,78 @@ def check_finite(sim, x: np.ndarray):
 
 
 class Simulation:
+    """model: a Model; state: where to start (default: State.initial); writer: an open H5Writer to
+    append to (resume) instead of a new file at `path`; checks: extra per-step checks f(sim, x_host)
+    (replacing the health monitor); frame_callbacks f(sim, x, u) -> arrays for /frames; frame_checks
+    f(sim, diag) that may raise StopRun."""
+
     def __init__(self, model, path=None, progress: bool = False, checks=None, meta: dict | None = None,
-                 frame_callbacks=(), frame_checks=()):
+                 frame_callbacks=(), frame_checks=(), state: State | None = None, writer: H5Writer | None = None,
+                 history: dict | None = None):
         self.model = model
-        sc = model.scene
-        self.scene = sc
+        sc = self.scene = model.scene
         self.velocity = model.velocity()
-        self.state = model.state()
-        T = model.types
-        n = model.n_nodes
-        d = model.device
-        self.k_adv = advect.build(model.scalar)
+        self.state = State.initial(model) if state is None else state
         self.tableau = stp.INTEGRATORS[sc.time.integrator]
-        self.stepper = stp.Stepper(self.tableau, n, T.vec3, d, self.k_adv)
-        self.x_new = wp.zeros(n, dtype=T.vec3, device=d)
-        self.u = wp.zeros(n, dtype=T.vec3, device=d)
+        self.stepper = stp.Stepper(self.tableau, model)
+        self.x_new = model.zeros(model.types.vec3, model.n_nodes)
+        self.k_adv = advect.build(model.scalar)
         self.diag = dg.Diagnostics(model)
-        self.path = path
-        self.progress = progress
+        self.path, self.progress, self.meta = path, progress, meta or {}
         self.checks = [] if checks is None else list(checks)
-        self.meta = meta or {}
-        self.frame_callbacks = list(frame_callbacks)
-        self.frame_checks = list(frame_checks)
+        self.frame_callbacks, self.frame_checks = list(frame_callbacks), list(frame_checks)
         self.analyses = an.analyses_for(self)
         self.monitor = health.HealthMonitor(model) if checks is None else None
         self._checked_step = -1
         self.dt_history = []
-        self.rejections = 0
-        # fixed steps on a GPU replay a captured CUDA graph (one per step size and shear rate)
+        # fixed steps on a GPU replay a captured CUDA graph (one per step size; the flow is a device parameter)
         use_graph = wp.get_device(model.device).is_cuda and sc.numerics.cuda_graph
         self._graphs = {} if use_graph else None
         self._seen = set()
         self.outcome = []
-        self.t = 0.0
-        self.step_count = 0
-        self.history = {k: [] for k in ("t", "D_xy", "theta", "volume", "area", "umax", "sawtooth")}
-        self.writer = None
+        self.history = {k: [] for k in HISTORY} if history is None else history
+        self.writer = writer
+        self._resumed = writer is not None
+        self.last_frame = {}
+        self._bar = None
 
-    # -- frames -----------------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        return self.state.t
+
+    @property
+    def step_count(self) -> int:
+        return self.state.step
+
+    # -- frames -----------------------------------------------------------------------------------
     def _frame(self):
-        self.velocity(self.state.x, self.t, self.u)
-        x = self.state.x.numpy().astype(np.float64)
-        u = self.u.numpy().astype(np.float64)
+        st = self.state
+        self.model.flow.set_time(st.t)
+        self.velocity(st.x, st.u)
+        x = st.host_x()
+        u = st.u.numpy().astype(np.float64)
         d = self.diag(x, u)
         if self.monitor is not None:
             # the health check of this step (if it ran) measured this very state
-            h = self.monitor.last if self._checked_step == self.step_count else self.monitor.measure(self.state.x)
+            h = self.monitor.last if self._checked_step == st.step else self.monitor.measure(st.x)
             d.update({"min_area_ratio": h["min_area"], "min_normal_cos": h["min_cos"],
                       "aspect_growth": h["aspect_growth"]})
         for k in self.history:
-            self.history[k].append(self.t if k == "t" else d[k].copy())
-        arrays = {}
-        if self.scene.output.frames:
-            arrays["x"] = x
+            self.history[k].append(st.t if k == "t" else d[k].copy())
+        arrays = {"x": x} if self.scene.output.frames else {}
         for a in self.analyses:
             scal, arr = a(self, x, u, d)
             d.update(scal)
             arrays.update(arr)
         for cb in self.frame_callbacks:
             arrays.update(cb(self, x, u) or {})
+        st.wall = self._wall_base + (_time.perf_counter() - self._wall0)
         if self.writer is not None:
-            self.writer.write_frame(self.t, self.step_count, d, arrays)
+            self.writer.write_frame(st.t, st.step, d, arrays, st, x, u)
         self.last_frame = d
         for chk in self.frame_checks:
             chk(self, d)
-        if self.scene.checks.stop_when_steady and self.t > 0:
+        if self.scene.checks.stop_when_steady and st.t > 0:
             if all(o in ("steady", "periodic") for o in self._outcomes()):
                 raise Finished()
         return d
@@ -149,46 +165,64 @@ class Simulation:
         t = self.series("t")
         return [health.steady_state(t, self.series("D_xy", k), self.series("theta", k), c.steady_window, c.steady_tol,
                                     c.steady_theta)
-                for k in range(self.model.mesh.n_capsules)]
+                for k in range(self.model.n_capsules)]
 
-    def _check(self):
-        if self.monitor is not None and self.step_count % self.scene.checks.every == 0:
-            self.monitor.check(self, self.state.x)
-            self._checked_step = self.step_count
+    def _check(self, forced: bool):
+        """Health checks: every checks.every steps, and whenever `forced` (a frame, the last step)."""
+        st = self.state
+        if self.monitor is not None and (forced or st.step % self.scene.checks.every == 0):
+            self.monitor.check(self, st.x)
+            self._checked_step = st.step
         if self.checks:
-            xh = self.state.x.numpy()
+            xh = st.x.numpy()
             for chk in self.checks:
                 chk(self, xh)
 
-    # -- loop ------------------------------------------------------------------------------
-    def _segments(self, t_end: float):
-        """Time segments between the flow schedule's breakpoints: a step never straddles one."""
-        cuts = [b for b in self.model.breakpoints() if 0.0 < b < t_end]
-        edges = [0.0] + cuts + [t_end]
-        return list(zip(edges[:-1], edges[1:]))
+    # -- schedule ----------------------------------------------------------------------------------
+    def _plan(self, t_end: float):
+        """Segment ends (flow breakpoints, frame times, t_end) and the frame times of output.interval."""
+        iv = float(self.scene.output.interval)
+        frames = set()
+        if iv > 0:
+            k = 1
+            while k * iv < t_end - 1e-12 * max(1.0, t_end):
+                frames.add(k * iv)
+                k += 1
+        cuts = sorted({b for b in self.model.flow.breakpoints() if 0.0 < b < t_end} | frames | {t_end})
+        return cuts, frames
 
+    def _frame_due(self, t_new: float) -> bool:
+        if t_new == self._t_end:
+            return True
+        if self.scene.output.interval > 0:
+            return t_new in self._frame_times
+        return self.state.step % self.scene.output.every == 0
+
+    # -- steps -------------------------------------------------------------------------------------
     def _step_in_place(self, h: float):
         """One step that leaves the result in state.x (same buffer): capturable as a CUDA graph."""
-        self.stepper.step(self.velocity, self.state.x, self.t, h, self.x_new)
+        self.stepper.step(self.velocity, self.state.x, h, self.x_new)
         self.velocity.after_step(self.x_new)
         wp.copy(self.state.x, self.x_new)
 
     def _smoothing_due(self) -> bool:
         n = self.scene.numerics
-        return n.smoothing and (self.step_count + 1) % n.smoothing_every == 0
+        return n.smoothing and (self.state.step + 1) % n.smoothing_every == 0
 
     def _accept(self):
         """x_new becomes the state: the volume restore, then the seed's smoothing when it is due."""
-        self.state.x, self.x_new = self.x_new, self.state.x
-        self.velocity.after_step(self.state.x)
+        st = self.state
+        st.x, self.x_new = self.x_new, st.x
+        self.velocity.after_step(st.x)
         if self._smoothing_due():
-            advect.launch_smooth_rings(self.k_adv, self.state.x, self.model.arrays["xi_p"],
-                                       self.model.arrays["xi_m"], self.x_new)
-            self.state.x, self.x_new = self.x_new, self.state.x
+            advect.launch_smooth_rings(self.k_adv, st.x, self.model.arrays["xi_p"], self.model.arrays["xi_m"],
+                                       self.x_new)
+            st.x, self.x_new = self.x_new, st.x
 
     def _advance(self, h: float):
+        """One fixed step of size h from the state (a CUDA graph replay where possible)."""
         if self._graphs is not None and not self._smoothing_due():
-            key = (round(h, 15), self.model.shear_rate(self.t))
+            key = round(h, 15)
             g = self._graphs.get(key)
             if g is None and key in self._seen:
                 with wp.ScopedCapture(device=self.model.device) as cap:
@@ -196,120 +230,161 @@ class Simulation:
                 g = self._graphs[key] = cap.graph
             if g is not None:
                 wp.capture_launch(g)
-                self.stepper.evaluations += self.tableau.stages
             else:
                 self._seen.add(key)  # the first step of a kind runs eagerly (compiles kernels)
                 self._step_in_place(h)
-            return
-        self.stepper.step(self.velocity, self.state.x, self.t, h, self.x_new)
-        self._accept()
-
-    def run(self, t_end: float | None = None) -> RunResult:
-        sc = self.scene
-        t_end = sc.time.t_end if t_end is None else t_end
-        adaptive = sc.time.dt == "auto"
-        segments = self._segments(t_end)
-        if adaptive:
-            n_est = None
         else:
-            dt = float(sc.time.dt)
-            plan = [(a, b, max(1, int(np.ceil((b - a) / dt - 1e-9)))) for a, b in segments]
-            n_est = sum(n for _, _, n in plan)
-        if self.path is not None:
-            self.writer = H5Writer(self.path, self.model, self.meta)
-        bar = None
+            self.stepper.step(self.velocity, self.state.x, h, self.x_new)
+            self._accept()
+        self.state.evaluations += self.tableau.stages
+
+    def _accepted(self, h: float, t_new: float):
+        """Bookkeeping after an accepted step: time, strain, dt record, checks, frames, progress."""
+        st = self.state
+        st.strain += self._rate * h
+        st.step += 1
+        st.t = t_new
+        self.dt_history.append(h)
+        if self.writer is not None:
+            self.writer.add_dt(h)
+        due = self._frame_due(t_new)
+        self._check(forced=due)
+        final = self._frame() if due else None
+        if self._bar is not None:
+            self._bar.update(h)
+            if final is not None:
+                self._bar.set_postfix(D_xy=f"{final['D_xy'][0]:.4f}", steps=st.step)
+        return final
+
+    def _segment_fixed(self, a: float, b: float, dt: float):
+        n = max(1, int(np.ceil((b - a) / dt - 1e-9)))
+        k0 = int(round((self.state.t - a) / dt))
+        if self.state.t != (a if k0 == 0 else a + k0 * dt):  # not on this segment's ladder: start one here
+            a, k0 = self.state.t, 0
+            n = max(1, int(np.ceil((b - a) / dt - 1e-9)))
+        for k in range(k0, n):
+            t_next = b if k == n - 1 else a + (k + 1) * dt
+            h = t_next - self.state.t
+            self._advance(h)
+            self._accepted(h, t_next)
+
+    def _segment_adaptive(self, b: float):
+        sc, st = self.scene, self.state
+        tol, order = float(sc.time.tol), self.tableau.order
+        limit = stp.scene_dt_limit(sc)
+        h_cap = min(float(sc.time.dt_max), 0.9 * limit)
+        if st.h is None:
+            st.h = min(h_cap, 0.1 * limit)
+        err = self.model.zeros(self.model.scalar, 1)
+        while st.t < b - 1e-12 * max(1.0, b):
+            h = st.h
+            hh = min(h, b - st.t)
+            self.stepper.step(self.velocity, st.x, hh, self.x_new)
+            st.evaluations += self.tableau.stages
+            advect.launch_max_norm(self.k_adv, self.stepper.err, err)
+            e = float(err.numpy()[0]) / tol
+            if not np.isfinite(e):
+                e = 1e6
+            if e <= 1.0:
+                self._accept()
+                fac = 5.0 if e == 0 else min(5.0, max(0.2, 0.9 * e ** (-1.0 / order)))
+                st.h = min(h_cap, hh * fac) if hh == h else min(h_cap, max(h, hh * fac))
+                self._accepted(hh, b if hh == b - st.t else st.t + hh)
+            else:
+                st.rejections += 1
+                st.h = min(h_cap, hh * max(0.2, 0.9 * e ** (-1.0 / order)))
+            if st.h < 1e-9 * max(1.0, self._t_end):
+                raise StopRun(f"the adaptive time step collapsed to {st.h:.3g}", "check the scene (a stiffer "
+                              "membrane needs a finer time resolution), or use a fixed time.dt", "dt")
+
+    # -- the loop ----------------------------------------------------------------------------------
+    def run(self, t_end: float | None = None) -> RunResult:
+        sc, st = self.scene, self.state
+        self._t_end = t_end = float(sc.time.t_end if t_end is None else t_end)
+        cuts, self._frame_times = self._plan(t_end)
+        edges = [0.0] + cuts
+        segments = [(a, b) for a, b in zip(edges[:-1], edges[1:]) if b > st.t]
+        if self.writer is None and self.path is not None:
+            self.writer = H5Writer.create(self.path, self.model, self.meta)
         if self.progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=n_est if n_est else None, unit="step", dynamic_ncols=True, leave=True)
-        wall0 = _time.perf_counter()
-        status, reason = "completed", ""
-        final = {}
-        self._bar = bar
+            self._bar = tqdm(total=t_end, initial=st.t, unit="kt", dynamic_ncols=True, leave=True,
+                             bar_format="{l_bar}{bar}| kt {n:.3f}/{total:.3f} [{elapsed}<{remaining}{postfix}]")
+        self._wall0, self._wall_base = _time.perf_counter(), st.wall
+        status, reason, final = "completed", "", self.last_frame
+        at = lambda: f" at step {st.step}, t = {st.t:.6g}"  # noqa: E731
         try:
-            final = self._frame()
-            if adaptive:
-                final = self._run_adaptive(segments, t_end) or final
-            else:
-                for a, b, n in plan:
-                    for k in range(n):
-                        t_next = b if k == n - 1 else a + (k + 1) * dt
-                        h = t_next - self.t
-                        self._advance(h)
-                        self.dt_history.append(h)
-                        final = self._after(t_next, n_est) or final
+            if not self._resumed:
+                final = self._frame()
+            for a, b in segments:
+                self._rate = self.model.flow.rate(max(a, st.t))
+                self.model.flow.set_rate(self._rate)
+                if sc.time.dt == "auto":
+                    self._segment_adaptive(b)
+                else:
+                    self._segment_fixed(a, b, float(sc.time.dt))
+            final = self.last_frame or final
         except Finished:
             final = self.last_frame
         except StopRun as e:
-            status = "stopped"
-            reason = f"{e.reason} at step {self.step_count}, t = {self.t:.6g}"
-            if e.advice:
-                reason += f"; {e.advice}"
+            status, reason = "stopped", e.reason + at() + (f"; {e.advice}" if e.advice else "")
+        except KeyboardInterrupt:
+            status, reason = "interrupted", "interrupted (SIGINT)" + at()
+            raise
+        except Exception as e:
+            status, reason = "failed", f"{type(e).__name__}: {e}" + at()
+            raise
         finally:
-            if bar is not None:
-                bar.close()
-            wall = _time.perf_counter() - wall0
+            if self._bar is not None:
+                self._bar.close()
+            st.wall = self._wall_base + (_time.perf_counter() - self._wall0)
             self.outcome = self._outcomes()
             if self.writer is not None:
-                if self.dt_history:
-                    self.writer.write_dt(self.dt_history)
-                self.writer.close(status, reason, wall_time=wall, steps=self.step_count,
-                                  evaluations=self.stepper.evaluations, stop_step=self.step_count,
-                                  stop_time=self.t, rejections=self.rejections, outcome=",".join(self.outcome))
-        return RunResult(status=status, reason=reason, steps=self.step_count, t=self.t, wall_time=wall,
-                         evaluations=self.stepper.evaluations, final=final, frames=len(self.history["t"]),
-                         dt_history=self.dt_history, rejections=self.rejections, outcome=self.outcome)
-
-    def _after(self, t_new, n_total=None):
-        """Bookkeeping after an accepted step: checks, frames, progress."""
-        self.step_count += 1
-        self.t = t_new
-        self._check()
-        final = None
-        last = n_total is not None and self.step_count == n_total
-        if self.step_count % self.scene.output.every == 0 or last:
-            final = self._frame()
-        if self._bar is not None:
-            self._bar.update(1)
-            if final is not None:
-                self._bar.set_postfix(D_xy=f"{final['D_xy'][0]:.4f}", t=f"{self.t:.3f}")
-        return final
-
-    def _run_adaptive(self, segments, t_end):
-        sc = self.scene
-        tol = float(sc.time.tol)
-        limit = stp.scene_dt_limit(sc)
-        h_cap = min(float(sc.time.dt_max), 0.9 * limit)
-        h = min(h_cap, 0.1 * limit)
-        err = wp.zeros(1, dtype=self.model.scalar, device=self.model.device)
-        final = None
-        order = self.tableau.order
-        for a, b in segments:
-            while self.t < b - 1e-12 * max(1.0, b):
-                hh = min(h, b - self.t)
-                self.stepper.step(self.velocity, self.state.x, self.t, hh, self.x_new)
-                advect.launch_max_norm(self.k_adv, self.stepper.err, err)
-                e = float(err.numpy()[0]) / tol
-                if not np.isfinite(e):
-                    e = 1e6
-                if e <= 1.0:
-                    self._accept()
-                    self.dt_history.append(hh)
-                    t_new = b if hh == b - self.t else self.t + hh
-                    final = self._after(t_new) or final
-                    fac = 5.0 if e == 0 else min(5.0, max(0.2, 0.9 * e ** (-1.0 / (order))))
-                else:
-                    self.rejections += 1
-                    fac = max(0.2, 0.9 * e ** (-1.0 / order))
-                h = min(h_cap, hh * fac) if hh == h or e > 1.0 else min(h_cap, max(h, hh * fac))
-                if h < 1e-9 * max(1.0, t_end):
-                    raise StopRun(f"the adaptive time step collapsed to {h:.3g}", "check the scene (a stiffer "
-                                  "membrane needs a finer time resolution), or use a fixed time.dt", "dt")
-        if self.history["t"][-1] != self.t:
-            final = self._frame()
-        return final
+                self.writer.close(status, reason, wall_time=st.wall, steps=st.step, evaluations=st.evaluations,
+                                  stop_step=st.step, stop_time=st.t, rejections=st.rejections,
+                                  outcome=",".join(self.outcome))
+        return RunResult(status=status, reason=reason, steps=st.step, t=st.t, wall_time=st.wall,
+                         evaluations=st.evaluations, final=final, frames=len(self.history["t"]),
+                         dt_history=self.dt_history, rejections=st.rejections, outcome=self.outcome)
 
     def series(self, name: str, capsule: int = 0) -> np.ndarray:
         if name == "t":
             return np.asarray(self.history["t"])
         return np.asarray([v[capsule] for v in self.history[name]])
+
+    # -- resume ------------------------------------------------------------------------------------
+    @classmethod
+    def resume(cls, path, t_end: float | None = None, device: str | None = None, **kw) -> "Simulation":
+        """A simulation that continues the run in `path` from its last complete checkpoint, in the same
+        file (frames and steps after that checkpoint are cut; a resume is recorded in `resumes`).
+        t_end extends (or sets) time.t_end. Call .run() on it."""
+        from . import scene as scmod
+        from .model import Model
+
+        try:
+            f = h5py.File(path, "r")
+        except (OSError, FileNotFoundError) as e:
+            raise SceneError(f"resume {str(path)!r}: not a readable run file ({e})") from None
+        with f:
+            if "complete_frames" not in f.attrs or int(f.attrs["complete_frames"]) == 0:
+                raise SceneError(f"resume {str(path)!r}: the file holds no complete checkpoint to resume from")
+            n = int(f.attrs["complete_frames"])
+            text, prec = f.attrs["scene"], f.attrs["precision"]
+            dev = device or f.attrs["device"]
+            t_ck = float(f["checkpoint/t"][n - 1])
+            status = f.attrs["status"]
+        scene = scmod.load(text=text)
+        if t_end is not None:
+            scene = scene.replace(**{"time.t_end": float(t_end)})
+        if scene.time.t_end <= t_ck + 1e-12 * max(1.0, t_ck):
+            why = "completed" if status == "completed" else f"{status}, its last checkpoint"
+            raise SceneError(f"--t-end {scene.time.t_end:g}: the run is {why} at kt = {t_ck:g}; give a later --t-end")
+        model = Model.from_scene(scene, device=dev, precision=prec)
+        writer = H5Writer.reopen(path, model, t_end)
+        state = State.from_h5(writer.f["checkpoint"], n - 1, model)
+        diag = writer.f["diagnostics"]
+        history = {k: (list(diag[k][:n]) if k == "t" else [np.atleast_1d(r) for r in diag[k][:n]]) for k in HISTORY}
+        sim = cls(model, writer=writer, state=state, history=history, **kw)
+        sim.last_frame = {k: ds[n - 1] for k, ds in diag.items() if ds.dims[0].label == "frame"}
+        return sim

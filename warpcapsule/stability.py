@@ -15,30 +15,38 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import warp as wp
 
 
-def linearised_velocity(model, x: np.ndarray | None = None, eps: float = 1e-6) -> np.ndarray:
-    """J_ij = d u_i / d x_j (3n x 3n) at positions x (default: the unstressed shape), flow off."""
-    vel = model.velocity()
-    T = model.types
-    n = model.n_nodes
-    x0 = model.host["X"].copy() if x is None else np.asarray(x, dtype=np.float64).copy()
-    xa = wp.array(x0, dtype=T.vec3, device=model.device)
-    u = wp.zeros(n, dtype=T.vec3, device=model.device)
-    zero = T.mat33()
-    J = np.zeros((3 * n, 3 * n))
-    for j in range(3 * n):
+def fd_jacobian(f, x0: np.ndarray, eps: float = 1e-6) -> np.ndarray:
+    """d f / d x (central differences, one node coordinate at a time) of f: (n, 3) -> (m,) at x0."""
+    J = None
+    for j in range(x0.size):
         i, d = divmod(j, 3)
         cols = []
         for s in (1.0, -1.0):
             xp = x0.copy()
             xp[i, d] += s * eps
-            xa.assign(xp)
-            vel(xa, 0.0, u, grad_u=zero)
-            cols.append(u.numpy().astype(np.float64).ravel())
-        J[:, j] = (cols[0] - cols[1]) / (2 * eps)
+            cols.append(f(xp))
+        col = (cols[0] - cols[1]) / (2 * eps)
+        if J is None:
+            J = np.zeros((col.size, x0.size))
+        J[:, j] = col
     return J
+
+
+def linearised_velocity(model, x: np.ndarray | None = None, eps: float = 1e-6) -> np.ndarray:
+    """J_ij = d u_i / d x_j (3n x 3n) at positions x (default: the unstressed shape), flow off."""
+    vel = model.velocity()
+    xa = model.vectors(model.X)
+    u = model.zeros(model.types.vec3, model.n_nodes)
+
+    def f(xp):
+        xa.assign(xp)
+        vel(xa, u, model.flow.zero)
+        return u.numpy().astype(np.float64).ravel()
+
+    x0 = model.X.copy() if x is None else np.asarray(x, dtype=np.float64).copy()
+    return fd_jacobian(f, x0, eps)
 
 
 @dataclass
@@ -86,30 +94,22 @@ def spectrum(model, tol: float = 1e-6, eps: float = 1e-6) -> Spectrum:
 def stiffness(model, eps: float = 1e-6) -> np.ndarray:
     """K_ij = -dF_i/dx_j of the nodal elastic forces at the unstressed shape (energy scheme)."""
     vel = model.velocity()
-    if vel.forces != "energy":
-        raise ValueError("stiffness: needs membrane.forces = \"energy\"")
-    T = model.types
-    n = model.n_nodes
-    x0 = model.host["X"].copy()
-    xa = wp.array(x0, dtype=T.vec3, device=model.device)
-    K = np.zeros((3 * n, 3 * n))
-    for j in range(3 * n):
-        i, d = divmod(j, 3)
-        cols = []
-        for s in (1.0, -1.0):
-            xp = x0.copy()
-            xp[i, d] += s * eps
-            xa.assign(xp)
-            vel.loads(xa)
-            cols.append(vel.buf["F"].numpy().astype(np.float64).ravel())
-        K[:, j] = -(cols[0] - cols[1]) / (2 * eps)
-    return K
+    if "F" not in vel.forces.outputs:
+        raise ValueError(f"stiffness: needs nodal forces (membrane.forces = \"energy\"), not {vel.forces.name!r}")
+    xa = model.vectors(model.X)
+
+    def f(xp):
+        xa.assign(xp)
+        vel.loads(xa)
+        return vel.forces.outputs["F"].numpy().astype(np.float64).ravel()
+
+    return -fd_jacobian(f, model.X.copy(), eps)
 
 
 def l2_relaxation_times(model, J: np.ndarray, overlap: float = 0.9) -> np.ndarray:
     """-1/Re(sigma G) of the decaying eigenmodes of J dominated (projection norm above `overlap`)
     by the l = 2 shape fields of the theory, E.x and (x.E.x) x for the five traceless symmetric E."""
-    X = model.host["X"]
+    X = model.X
     n = X / np.linalg.norm(X, axis=1)[:, None]
     basis = []
     for i, j in ((0, 1), (0, 2), (1, 2)):

@@ -15,7 +15,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import warp as wp
+
+from .kernels import advect
 
 
 @dataclass(frozen=True)
@@ -58,21 +59,24 @@ register(Tableau("rk23", 3, ((), (0.5,), (0.0, 0.75), (2 / 9, 1 / 3, 4 / 9)), _b
 
 
 class Stepper:
-    """One explicit RK step with arrays allocated once: step(f, x, t, dt, out)."""
+    """One explicit RK step with arrays allocated once: step(f, x, dt, out), f(x, u) the velocity.
 
-    def __init__(self, tableau: Tableau, n: int, vec3, device, kernels):
+    Stage arrays k (stages,) of (n,) vec3 (units a k), tmp (n,) vec3 the stage positions, err (n,)
+    vec3 the embedded error estimate of an adaptive tableau (units a). The incident flow is a device
+    parameter of the model, constant over a step (steps never straddle a breakpoint of the schedule),
+    so a step takes no time argument and can be captured as a CUDA graph."""
+
+    def __init__(self, tableau: Tableau, model):
         self.tableau = tableau
-        self.k = [wp.zeros(n, dtype=vec3, device=device) for _ in range(tableau.stages)]
-        self.tmp = wp.zeros(n, dtype=vec3, device=device)
-        self.err = wp.zeros(n, dtype=vec3, device=device) if tableau.adaptive else None
-        self.kern = kernels
-        self.scalar = vec3._wp_scalar_type_
-        self.evaluations = 0
+        vec3, n = model.types.vec3, model.n_nodes
+        self.k = [model.zeros(vec3, n) for _ in range(tableau.stages)]
+        self.tmp = model.zeros(vec3, n)
+        self.err = model.zeros(vec3, n) if tableau.adaptive else None
+        self.kern = advect.build(model.scalar)
+        self.scalar = model.scalar
 
-    def step(self, f, x, t: float, dt: float, out):
+    def step(self, f, x, dt: float, out):
         """out = x advanced by dt; if adaptive, self.err holds the local error estimate (same units)."""
-        from .kernels import advect
-
         tb, k, s = self.tableau, self.k, self.scalar
         for i in range(tb.stages):
             if i == 0:
@@ -83,8 +87,7 @@ class Stepper:
                 for j in range(1, i):
                     if tb.a[i][j] != 0.0:
                         advect.launch_accumulate(self.kern, xs, s(dt * tb.a[i][j]), k[j])
-            f(xs, t + tb.c[i] * dt, k[i])
-            self.evaluations += 1
+            f(xs, k[i])
         advect.launch_axpy(self.kern, x, s(dt * tb.b[0]), k[0], out)
         for i in range(1, tb.stages):
             if tb.b[i] != 0.0:
@@ -105,12 +108,12 @@ def observed_order(errors, hs) -> np.ndarray:
 
 # Stability region of each tableau on the negative real axis: |R(z)| <= 1 for z in [-r, 0]
 REAL_AXIS_LIMIT = {"euler": 2.0, "rk2": 2.0, "rk3": 2.5127, "rk4": 2.7853, "rk23": 2.5127}
-# Spectral radius of the velocity linearised at rest, rho = C_RHO / (G h_min), with h_min the
-# smallest node spacing (the azimuthal spacing next to a pole, 2 pi sin(pi / M) / N); C_RHO
+# Spectral radius of the velocity linearised at rest, rho = c_rho / (G h_min), with h_min the
+# smallest node spacing (the azimuthal spacing next to a pole, 2 pi sin(pi / M) / N); c_rho, a property
+# of each membrane-force scheme (components/forces.py),
 # measured with `warpcapsule stability` on 8x4, 16x8, 24x12 (0.27, 0.36, 0.38 for the energy forces;
 # 0.14, 0.16, 0.18 for the seed's); the grid-scale elastic modes set it: force ~ Eh per unit
 # displacement, mobility ~ 1 / (mu h), so rho ~ Eh / (mu h_min).
-C_RHO = {"energy": 0.40, "seed": 0.18}
 
 
 def min_spacing(N: int, M: int, aspect: float = 1.0) -> float:
@@ -121,7 +124,7 @@ def min_spacing(N: int, M: int, aspect: float = 1.0) -> float:
 
 def explicit_dt_limit(N: int, M: int, G: float, forces: str = "energy", integrator: str = "rk2",
                       aspect: float = 1.0, law: str = "seed", C: float = 1.0) -> float:
-    """Estimate of the largest stable k dt of an explicit integrator: r / rho (see C_RHO).
+    """Estimate of the largest stable k dt of an explicit integrator: r / rho (see c_rho above).
 
     The grid-scale modes see the sum of the area and shear moduli, Ks + Gs = alpha2 + 2 alpha3
     (4 Eh / 3 for the seed's and the neo-Hookean law; (2 Eh / 3)(1 + C/B) for Skalak's), so rho is
@@ -132,7 +135,9 @@ def explicit_dt_limit(N: int, M: int, G: float, forces: str = "energy", integrat
 
     _, a2, a3 = laws.get(law).alphas(G, C)
     stiffness = (a2 + 2.0 * a3) * G / (4.0 / 3.0)
-    rho = C_RHO[forces] * stiffness / (G * min_spacing(N, M, aspect))
+    from .components import FORCES
+
+    rho = FORCES.get(forces).c_rho * stiffness / (G * min_spacing(N, M, aspect))
     return REAL_AXIS_LIMIT[integrator] / rho
 
 

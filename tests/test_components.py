@@ -1,0 +1,76 @@
+"""The component registries and their composition (warpcapsule/components, registry.py): every entry
+is reachable by its scene name, a bad name is refused naming the key, a plain scene runs only the
+passes it needs, far fields agree with each other, and the flow is a device parameter."""
+
+import numpy as np
+import pytest
+import warp as wp
+
+from helpers import make_model, sphere_nodes
+from warpcapsule import scene as sc
+from warpcapsule.components import FAR_FIELDS, FORCES, NEAR_FIELDS, SOLVES
+from warpcapsule.components.solve import ExplicitSolve
+from warpcapsule.errors import SceneError
+from warpcapsule.mesh import MESHES
+
+
+@pytest.mark.parametrize("registry, key", [(FORCES, "membrane.forces"), (FAR_FIELDS, "numerics.far_field"),
+                                           (MESHES, "capsule.mesh")])
+def test_scene_keys_offer_the_registry(registry, key):
+    sec, name = key.split(".")
+    spec = sc.SCHEMA[sec][name]
+    assert set(registry.names()) <= set(spec.choices)
+    with pytest.raises(SceneError, match=f"^{key} = 'nope': allowed values are "):
+        sc.load(text=f"[{sec}]\n{name} = 'nope'\n")
+    with pytest.raises(SceneError, match=f"^{registry.field} = 'nope'"):
+        registry.get("nope")
+
+
+def test_every_forces_entry_names_a_near_field():
+    for name in FORCES:
+        assert FORCES.get(name).near_field in NEAR_FIELDS
+
+
+@pytest.mark.parametrize("forces, passes", [
+    ("energy", ["refine_nodes", "triangle_forces", "gather_node_forces", "restrict_forces", "nodal_density",
+                "triangle_sources_fem", "edge_sources", "all_pairs", "near_correction", "volume_correction"]),
+    ("seed", ["node_tensions_seed", "pole_tensions_seed", "element_tractions_seed", "triangle_sources_seed",
+              "edge_sources", "all_pairs", "near_correction_seed"]),
+])
+def test_a_plain_scene_runs_only_what_it_needs(forces, passes):
+    """One capsule, lambda = 1, no outputs asked: no double layer, no cross-capsule pass, no analysis."""
+    m = make_model(**{"capsule.grid": [8, 4], "membrane.forces": forces})
+    vel = m.velocity()
+    assert isinstance(vel, SOLVES.get("explicit")) and vel.pass_names == passes
+
+
+@pytest.mark.parametrize("name", list(FAR_FIELDS))
+def test_every_far_field_equals_the_direct_sum(device, name):
+    m = make_model(device, **{"capsule.grid": [12, 6]})
+    x = sphere_nodes(m)
+    dens = np.random.default_rng(2).standard_normal(x.shape)
+    xa = wp.array(x, dtype=m.types.vec3, device=device)
+    u = ExplicitSolve(m, far_field=name).single_layer(xa, dens)
+    ref = ExplicitSolve(m, far_field="direct").single_layer(xa, dens)
+    np.testing.assert_allclose(u, ref, rtol=0, atol=1e-13 * np.abs(ref).max())
+
+
+def test_outputs_are_named_and_a_missing_one_says_what_exists():
+    vel = make_model(**{"capsule.grid": [8, 4]}).velocity()
+    assert vel.forces.output("F") is vel.forces.outputs["F"]
+    with pytest.raises(KeyError, match="membrane forces 'energy' has no output 'elem_f'; it has .*F, ") :
+        vel.forces.output("elem_f")
+
+
+def test_the_shear_rate_is_a_device_parameter(device):
+    """The same velocity object (no rebuild, no recapture) follows a change of the flow's rate:
+    at rest u = k(t) (y, 0, 0)."""
+    m = make_model(device, **{"capsule.grid": [8, 4], "flow.schedule": [[0.0, 1.0], [0.5, -2.0]]})
+    vel = m.velocity()
+    u = wp.zeros(m.n_nodes, dtype=m.types.vec3, device=device)
+    for t, k in ((0.0, 1.0), (0.7, -2.0), (0.5, -2.0), (0.2, 1.0)):
+        m.flow.set_time(t)
+        vel(m.arrays["X"], u)
+        np.testing.assert_allclose(u.numpy()[:, 0], k * m.X[:, 1], atol=1e-13)
+    vel(m.arrays["X"], u, m.flow.zero)
+    np.testing.assert_allclose(u.numpy(), 0.0, atol=1e-13)

@@ -1,0 +1,82 @@
+"""Far fields (registry FAR_FIELDS, scene key `numerics.far_field`): the regular rule of the single
+layer summed over every pair of target node and point source (seed eqs. 2.1, 3.1-3.5; passes 2-3 of
+kernels/single_layer.py).
+
+  direct   one thread per target, a loop over the sources (kernels/far_field.py `all_pairs`)
+  tiled    shared-memory tiles of sources, the sources split over thread groups when targets are
+           few, partial sums added in a fixed order (`build_tiled`): the GPU's
+  ("auto": tiled on a GPU, direct on the CPU.)
+
+Both first gather one source per unique edge of the quadrature triangles (`edge_sources`: position
+at the midpoint, strength the sum of the triangle sides' tri_q). Outputs (ns edges, n nodes):
+  src_x (ns,) vec3   source positions, units a        src_q (ns,) vec3   strengths, units mu k a^2
+  far (n,) vec3      sum_s G(x_s - x_i) . q_s at every node, units mu k a
+(tiled pads src_x, src_q to a multiple of the tile with zero strengths far away; only the first ns
+entries are sources.)
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from ..kernels import far_field as kff
+from ..kernels import single_layer
+from ..registry import Registry
+from .base import Component
+
+FAR_FIELDS = Registry("far field", "numerics.far_field")
+
+
+def far_field_name(scene, device: str) -> str:
+    """The far field a scene runs on a device (numerics.far_field, with "auto" resolved)."""
+    name = scene.numerics.far_field
+    if name == "auto":
+        return "tiled" if wp.get_device(device).is_cuda else "direct"
+    return name
+
+
+class _FarField(Component):
+    kind = "far field"
+
+    def __init__(self, model, n_alloc: int | None = None):
+        super().__init__(model)
+        T = model.types
+        self.n_src = model.mesh.edges.shape[0]
+        n_alloc = self.n_src if n_alloc is None else n_alloc
+        self.k_sl = single_layer.build(model.scalar)
+        self.k_ff = kff.build(model.scalar)
+        self._zeros("src_x", T.vec3, n_alloc)
+        self._zeros("src_q", T.vec3, n_alloc)
+        self._zeros("far", T.vec3, model.n_nodes)
+
+    def evaluate(self, x, tri_q):
+        A, o = self.model.arrays, self.outputs
+        single_layer.launch_edge_sources(self.k_sl, x, A["edges"], A["edge_tri_start"], A["edge_tri"], tri_q,
+                                         o["src_x"], o["src_q"])
+        self.sum(x, o["src_x"], o["src_q"], o["far"])
+
+
+@FAR_FIELDS.register
+class DirectFarField(_FarField):
+    name = "direct"
+    passes = ("edge_sources", "all_pairs")
+
+    def sum(self, targets, src_x, src_q, far):
+        kff.launch_all_pairs(self.k_ff, targets, src_x, src_q, far)
+
+
+@FAR_FIELDS.register
+class TiledFarField(_FarField):
+    """`plan`: the launch plan (kernels/far_field.py TiledAllPairs: splits, tiles per split)."""
+
+    name = "tiled"
+    passes = ("edge_sources", "all_pairs_tiled")
+
+    def __init__(self, model):
+        ns = model.mesh.edges.shape[0]
+        super().__init__(model, kff.padded(ns))
+        kff.launch_pad_sources(self.k_ff, self.outputs["src_x"], self.outputs["src_q"], ns)
+        self.plan = kff.TiledAllPairs(model.scalar, model.n_nodes, kff.padded(ns), model.device)
+
+    def sum(self, targets, src_x, src_q, far):
+        self.plan(targets, src_x, src_q, far)
