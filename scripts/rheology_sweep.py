@@ -50,7 +50,7 @@ def run(G, grid, t_end, out: Path, device):
                           "output": {"every": every, "fields": True, "stresslet": True, "tank_treading": True}})
     m = mdl.Model.from_scene(scene, device=device)
     path = out / f"G{G:g}_{grid[0]}x{grid[1]}.h5"
-    s = sim.Simulation(m, path=path)
+    s = sim.Simulation(m, path=path, overwrite=True)  # the sweep regenerates its own files
     r = s.run()
     with h5py.File(path, "r") as f:
         d = {k: f["diagnostics"][k][...] for k in f["diagnostics"]}

@@ -44,7 +44,7 @@ def run(out: Path, G, theta0, grid, t_end, schedule=None, fields=False, every_kt
                           "output": {"every": max(1, int(round(every_kt / dt))), "tank_treading": True,
                                      "fields": fields}})
     path = out / f"{tag}G{G:g}_th{theta0 / np.pi:.2f}pi.h5"
-    s = sim.Simulation(mdl.Model.from_scene(scene, device=device), path=path,
+    s = sim.Simulation(mdl.Model.from_scene(scene, device=device), path=path, overwrite=True,
                        frame_checks=[sim.deformation_limit(0.95)])
     r = s.run()
     return dict(G=G, theta0=theta0, path=path, status=r.status, reason=r.reason, wall=r.wall_time, dt=dt,

@@ -147,12 +147,16 @@ def test_resume_refuses_what_it_cannot_do(tmp_path):
     with pytest.raises(SceneError, match="--t-end 0.25"):
         simulation.Simulation.resume(p, t_end=0.25)
     (tmp_path / "text.h5").write_text("not hdf5")
-    with pytest.raises(SceneError, match="not a readable run file"):
+    with pytest.raises(SceneError, match="is not a readable HDF5 file"):
         simulation.Simulation.resume(tmp_path / "text.h5")
     with h5py.File(tmp_path / "empty.h5", "w"):
         pass
-    with pytest.raises(SceneError, match="no complete checkpoint"):
+    with pytest.raises(SceneError, match="not a warpcapsule run file"):
         simulation.Simulation.resume(tmp_path / "empty.h5")
+    m = make_model(**BASE)
+    output.H5Writer.create(tmp_path / "noframe.h5", m).close("running")  # killed before its first frame
+    with pytest.raises(SceneError, match="no complete checkpoint"):
+        simulation.Simulation.resume(tmp_path / "noframe.h5")
     before = json.loads(h5py.File(p, "r").attrs["resumes"])
     assert before == []  # refusals touch nothing
 

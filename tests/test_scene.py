@@ -36,7 +36,7 @@ def test_parse_grids():
         ("[time]\nintegrator = 'leapfrog'", "time.integrator", "'euler'"),
         ("[time]\ndt = 'fast'", "time.dt", '"auto"'),
         ("[time]\ndt = 'auto'\nintegrator = 'rk2'", "time.dt", "'rk23'"),
-        ("[time]\ndt = 0", "time.dt", "> 0"),
+        ("[time]\ndt = 0", "time.dt", ">= 1e-09"),
         ("[output]\nevery = 0", "output.every", ">= 1"),
         ("[membrane]\nfoo = 1", "membrane.foo", "allowed keys of [membrane] are law, G"),
         ("[mebrane]\nG = 1", "mebrane", "allowed sections are capsule"),

@@ -1,18 +1,24 @@
-"""Command line: `warpcapsule run SCENE -o OUT.h5`, and the report/analysis commands.
+"""Command line: `warpcapsule run SCENE -o OUT.h5`, resume, and the report/analysis commands.
 
     warpcapsule run [SCENE] -o OUT.h5 [--device cpu|cuda:0] [--precision fp64|fp32] [--set membrane.G=0.1 ...]
     warpcapsule resume OUT.h5 [--t-end T]  continue a run in its file from its last checkpoint
-    warpcapsule check SCENE            validate a scene and print it with every default filled in
+    warpcapsule check SCENE            validate a scene as run does (geometry included) and print it in full
     warpcapsule stability SCENE        eigenvalues of the velocity linearised about the unstressed shape
     warpcapsule report OUT.h5          figures and a markdown summary of a run
     warpcapsule critical-G SCENE       bracket the critical G by bisection between steady and unsteady runs
     warpcapsule convergence SCENE      error against run time over grids, time steps, integrators, precisions
 SCENE is a TOML file or the name of a bundled scene (default, seed, spheroid, ...).
+
+Exit status: 0 done; 2 refused before any work (the message names the field or option and what is
+allowed; nothing is written); 3 a run stopped by a health check (every good frame kept); 130
+interrupted (Ctrl-C; the file says "interrupted"); 1 failed (the file says "failed" and why).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
 from importlib import resources
 from pathlib import Path
@@ -30,7 +36,7 @@ def resolve_scene(name: str | None):
         name = "default"
     p = Path(name)
     if p.exists():
-        return p, p.read_text()
+        return p, sc.read_text(p)
     scenes = bundled_scenes()
     if name in scenes:
         return Path(f"<bundled {name}>"), scenes[name].read_text()
@@ -45,21 +51,45 @@ def load_scene(args):
     return sc.load(text=text, overrides=sc.parse_overrides(args.set)), path
 
 
+def _numbers(text: str, option: str, positive: bool = True) -> list:
+    """Comma-separated numbers of an option, or a SceneError naming it."""
+    from .errors import SceneError
+
+    out = []
+    for v in text.split(","):
+        try:
+            x = float(v)
+        except ValueError:
+            raise SceneError(f"{option} = {text!r}: {v.strip()!r} is not a number") from None
+        if not math.isfinite(x) or (positive and x <= 0):
+            raise SceneError(f"{option} = {text!r}: every value must be a finite number > 0")
+        out.append(x)
+    return out
+
+
 def cmd_run(args) -> int:
+    from . import mesh
     from . import model as mdl
+    from . import output
     from . import simulation as sim
 
     scene, path = load_scene(args)
-    model = mdl.Model.from_scene(scene, device=args.device, precision=args.precision)
+    mdl.check_precision(args.precision)
+    mdl.check_device(args.device)
+    if args.output is not None:
+        n = sum(mesh.node_count(c) for c in scene.capsules)
+        output.check_output_path(args.output, args.overwrite, protect=[path] if path.exists() else [],
+                                 need_bytes=output.estimate_bytes(scene, n))
+    model = mdl.Model.from_scene(scene, device=args.device, precision=args.precision, force=args.force)
     if args.precision == "fp32":
         print("precision fp32: single-precision kernels; see docs/accuracy for the measured error against fp64")
-    n = model.n_nodes
     N, M = scene.capsule.grid
-    print(f"warpcapsule run {path}: {model.mesh.n_capsules} capsule(s), grid {N}x{M} ({n} nodes), "
+    print(f"warpcapsule run {path}: {model.mesh.n_capsules} capsule(s), grid {N}x{M} ({model.n_nodes} nodes), "
           f"law {scene.membrane.law}, G = {scene.membrane.G:g}, forces {scene.membrane.forces}, "
           f"dt = {scene.time.dt}, t_end = {scene.time.t_end:g}, {scene.time.integrator}, device {args.device}, "
           f"{args.precision}")
-    s = sim.Simulation(model, path=args.output, progress=not args.quiet, meta={"scene_path": str(path)})
+    s = sim.Simulation(model, path=args.output, progress=not args.quiet, meta={"scene_path": str(path)},
+                       overwrite=args.overwrite)
     return _finish(s, args.output)
 
 
@@ -72,8 +102,11 @@ def _finish(s, output) -> int:
               + (f"; {output} keeps every frame written (continue with: warpcapsule resume {output})" if output
                  else ""), file=sys.stderr)
         return 130
-    except Exception as e:  # recorded in the file as "failed"; the message, not a traceback
-        print(f"failed at step {s.state.step}, kt = {s.state.t:.4g}: {type(e).__name__}: {e}", file=sys.stderr)
+    except Exception as e:  # recorded in the file as "failed"; a message, the traceback only if asked
+        if os.environ.get("WARPCAPSULE_DEBUG"):
+            raise
+        print(f"failed at step {s.state.step}, kt = {s.state.t:.4g}: {type(e).__name__}: {e} "
+              "(WARPCAPSULE_DEBUG=1 shows the traceback)", file=sys.stderr)
         return 1
     d = r.final
     print(f"{r.status}: {r.steps} steps to kt = {r.t:.4g} in {r.wall_time:.1f} s "
@@ -82,19 +115,23 @@ def _finish(s, output) -> int:
     for c in range(nc):
         tag = f"capsule {c}: " if nc > 1 else ""
         if d:
-            print(f"{tag}D_xy = {d['D_xy'][c]:.4f}, theta = {d['theta'][c] / 3.141592653589793:.4f} pi, "
+            print(f"{tag}D_xy = {d['D_xy'][c]:.4f}, theta = {d['theta'][c] / math.pi:.4f} pi, "
                   f"volume = {d['volume'][c]:.5f}, area = {d['area'][c]:.5f}")
     if output:
         print(f"wrote {output} ({r.frames} frames)")
-    if not r.ok:
-        print(f"stopped: {r.reason}", file=sys.stderr)
-        return 3
+    if r.status != "completed":
+        print(f"{r.status}: {r.reason}", file=sys.stderr)
+        return 3 if r.status == "stopped" else 1
     return 0
 
 
 def cmd_resume(args) -> int:
     from . import simulation as sim
 
+    if args.t_end is not None and not (math.isfinite(args.t_end) and args.t_end > 0):
+        from .errors import SceneError
+
+        raise SceneError(f"--t-end {args.t_end!r}: must be a finite kt > 0")
     s = sim.Simulation.resume(args.run, t_end=args.t_end, device=args.device, progress=not args.quiet)
     print(f"warpcapsule resume {args.run}: from step {s.state.step}, kt = {s.state.t:.6g} to "
           f"kt = {s.scene.time.t_end:g} on {s.model.device}, {s.model.precision}")
@@ -102,8 +139,12 @@ def cmd_resume(args) -> int:
 
 
 def cmd_check(args) -> int:
+    """The validation `run` does before any work, geometry included (mesh.build_mesh), no device."""
+    from . import mesh
+
     scene, path = load_scene(args)
-    print(f"# {path}: valid")
+    m = mesh.build_mesh(scene, force=args.force)
+    print(f"# {path}: valid ({m.n_capsules} capsule(s), {m.n_nodes} nodes)")
     print(scene.to_toml())
     return 0
 
@@ -136,11 +177,21 @@ def cmd_report(args) -> int:
 
 def cmd_critical(args) -> int:
     from . import critical
+    from .errors import SceneError
 
     scene, path = load_scene(args)
+    for opt, v in (("--low", args.low), ("--high", args.high), ("--t-max", args.t_max)):
+        if not (math.isfinite(v) and v > 0):
+            raise SceneError(f"{opt} {v!r}: must be a finite number > 0")
+    if args.high <= args.low:
+        raise SceneError(f"--high {args.high!r}: must be above --low {args.low!r}")
+    if args.iterations < 1:
+        raise SceneError(f"--iterations {args.iterations!r}: must be >= 1")
     try:
         probes, (lo, hi) = critical.bracket(scene, args.low, args.high, args.iterations, args.t_max, args.device)
     except ValueError as e:
+        if isinstance(e, SceneError):
+            raise
         print(f"error: {e}", file=sys.stderr)
         return 2
     N, M = scene.capsule.grid
@@ -151,9 +202,14 @@ def cmd_critical(args) -> int:
 
 def cmd_convergence(args) -> int:
     from . import convergence as cv
+    from . import model as mdl
     from . import scene as sc
+    from . import stepper
+    from .errors import SceneError
 
     if args.reanalyse:
+        if not (Path(args.reanalyse) / "convergence.csv").is_file():
+            raise SceneError(f"--reanalyse {args.reanalyse!r}: no convergence.csv in that folder")
         runs, refs, orders, outputs = cv.load(args.reanalyse)
         for p in cv.write(Path(args.reanalyse), str(args.reanalyse), runs, refs, orders, outputs, runs[0].device):
             print(f"wrote {p}")
@@ -164,17 +220,26 @@ def cmd_convergence(args) -> int:
     scene, path = load_scene(args)
     grids = sc.parse_grids(args.grids)
     if args.tols:
-        dts, tols = ["auto"], [float(v) for v in args.tols.split(",")]
+        dts, tols = ["auto"], _numbers(args.tols, "--tols")
     else:
-        dts, tols = [float(v) for v in args.dts.split(",")], None
+        dts, tols = _numbers(args.dts, "--dts"), None
+    integrators, precisions = args.integrators.split(","), args.precisions.split(",")
+    for v in integrators:
+        if v not in stepper.INTEGRATORS:
+            raise SceneError(f"--integrators {v!r}: allowed {', '.join(stepper.INTEGRATORS)}")
+    for v in precisions:
+        mdl.check_precision(v)
+    mdl.check_device(args.device)
     outputs = args.outputs.split(",")
     for o in outputs:
         if not (o.startswith("D_xy@") or o in ("D_inf", "theta_inf", "volume", "Sxy")):
-            print(f"error: --outputs {o!r}: allowed D_xy@T, D_inf, theta_inf, volume, Sxy", file=sys.stderr)
-            return 2
-    runs, refs, orders = cv.study(scene, grids, dts, args.integrators.split(","), args.precisions.split(","), outputs,
-                                  args.device, tols)
+            raise SceneError(f"--outputs {o!r}: allowed D_xy@T, D_inf, theta_inf, volume, Sxy")
+        if o.startswith("D_xy@"):
+            _numbers(o.split("@", 1)[1], f"--outputs {o!r}: T")
     out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise SceneError(f"--out {args.out!r}: exists and is not a folder")
+    runs, refs, orders = cv.study(scene, grids, dts, integrators, precisions, outputs, args.device, tols)
     for p in cv.write(out, str(path), runs, refs, orders, outputs, args.device):
         print(f"wrote {p}")
     for o in outputs:
@@ -197,8 +262,10 @@ def main(argv=None) -> int:
 
     q = sub.add_parser("run", help="run a scene")
     scene_args(q)
-    q.add_argument("-o", "--output", default=None, help="HDF5 output file")
-    q.add_argument("--precision", default="fp64", choices=["fp64", "fp32"])
+    q.add_argument("-o", "--output", default=None, help="HDF5 output file (refused if it exists, unless --overwrite)")
+    q.add_argument("--overwrite", action="store_true", help="replace an existing output file")
+    q.add_argument("--force", action="store_true", help="build a mesh larger than the host-memory check allows")
+    q.add_argument("--precision", default="fp64", help="fp64 (default) or fp32")
     q.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     q.set_defaults(func=cmd_run)
 
@@ -209,8 +276,9 @@ def main(argv=None) -> int:
     q.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     q.set_defaults(func=cmd_resume)
 
-    q = sub.add_parser("check", help="validate a scene and print it in full")
+    q = sub.add_parser("check", help="validate a scene (as run does, geometry included) and print it in full")
     scene_args(q, device=False)
+    q.add_argument("--force", action="store_true", help="accept a mesh larger than the host-memory check allows")
     q.set_defaults(func=cmd_check)
 
     q = sub.add_parser("stability", help="linear stability about the unstressed shape")
@@ -248,6 +316,9 @@ def main(argv=None) -> int:
     except sc.SceneError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("\ninterrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

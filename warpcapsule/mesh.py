@@ -12,6 +12,7 @@ topology (`grid.Grid`) and unstressed node positions scaled to unit equivalent r
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +25,41 @@ from .registry import Registry
 MESHES = Registry("mesh", "capsule.mesh")
 
 
+def load_profile_csv(path: str) -> np.ndarray:
+    """Rows r,z of a profile file (comma-separated, '#' comments), or a SceneError naming
+    capsule.profile and what is wrong with the file."""
+    name = f"capsule.profile = {path!r}"
+    p = Path(path)
+    if not p.exists():
+        raise SceneError(f"{name}: no such file (expected CSV rows r,z)")
+    if not p.is_file():
+        raise SceneError(f"{name}: not a regular file (expected CSV rows r,z)")
+    if p.stat().st_size > 10_000_000:
+        raise SceneError(f"{name}: {p.stat().st_size} bytes; a profile is a few hundred rows r,z")
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (UnicodeDecodeError, OSError) as e:
+        raise SceneError(f"{name}: not a readable text file ({type(e).__name__}); expected CSV rows r,z") from None
+    rows = []
+    for k, line in enumerate(text.splitlines(), 1):
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        parts = [v.strip() for v in line.split(",")]
+        try:
+            vals = [float(v) for v in parts]
+        except ValueError:
+            raise SceneError(f"{name}: line {k} is not two comma-separated numbers r,z: {line[:60]!r}") from None
+        if len(vals) != 2:
+            raise SceneError(f"{name}: line {k} has {len(vals)} values; each row is r,z")
+        if not all(np.isfinite(vals)):
+            raise SceneError(f"{name}: line {k} is not finite: {line[:60]!r}")
+        rows.append(vals)
+    if len(rows) < 5:
+        raise SceneError(f"{name}: {len(rows)} rows r,z; a profile needs at least 5, from one pole to the other")
+    return np.array(rows)
+
+
 def capsule_profile(spec) -> shapes.Profile:
     """The unstressed axisymmetric profile of a capsule section (sphere, spheroid or table)."""
     if spec.shape == "sphere":
@@ -34,16 +70,20 @@ def capsule_profile(spec) -> shapes.Profile:
     if isinstance(prof, str) and prof == "evans-fung":
         return shapes.evans_fung_profile()
     if isinstance(prof, str):
-        p = Path(prof)
-        if not p.exists():
-            raise SceneError(f"capsule.profile = {prof!r}: no such file (expected CSV rows r,z)")
-        data = np.loadtxt(p, delimiter=",", comments="#")
-        return shapes.table_profile(data[:, 0], data[:, 1])
-    d = dict(prof)
-    if set(d) != {"r", "z"}:
-        raise SceneError("capsule.profile: an inline profile needs exactly the keys r and z")
+        data = load_profile_csv(prof)
+        r, z = data[:, 0], data[:, 1]
+    else:
+        d = dict(prof)
+        if set(d) != {"r", "z"}:
+            raise SceneError("capsule.profile: an inline profile needs exactly the keys r and z")
+        try:
+            r, z = np.asarray(d["r"], dtype=np.float64), np.asarray(d["z"], dtype=np.float64)
+        except (TypeError, ValueError):
+            raise SceneError("capsule.profile: r and z must be lists of numbers") from None
+        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(z))):
+            raise SceneError("capsule.profile: r and z must be finite")
     try:
-        return shapes.table_profile(d["r"], d["z"])
+        return shapes.table_profile(r, z)
     except ValueError as e:
         raise SceneError(str(e)) from None
 
@@ -84,11 +124,109 @@ class LatLong:
         return g, X * equivalent_radius_scale(g, X)
 
 
-def build_mesh(scene) -> gridmod.Mesh:
-    """Every capsule of the scene meshed by its family, placed at its centre, concatenated."""
+# Host memory while building the tables of a mesh (near lists, refinement, edges: Python lists),
+# measured 10.5 kB per node at 128 x 64 (8066 nodes, 64 MB above Warp's own 125 MB); with a margin:
+BYTES_PER_NODE = 12_000
+
+
+def available_memory() -> int:
+    """Bytes of host memory available now (Linux /proc/meminfo; elsewhere the physical memory)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+
+
+def node_count(spec) -> int:
+    N, M = spec.grid
+    return N * (M - 1) + 2
+
+
+def check_size(scene, force: bool = False):
+    """Refuse (unless force) a scene whose mesh tables would need more than half the available host
+    memory (BYTES_PER_NODE per node), before anything is built."""
+    n = sum(node_count(c) for c in scene.capsules)
+    need, avail = n * BYTES_PER_NODE, available_memory()
+    if need > 0.5 * avail and not force:
+        raise SceneError(f"capsule.grid: {n} nodes would need about {need / 1e9:.2g} GB of host memory to build the "
+                         f"mesh tables, more than half of the {avail / 1e9:.2g} GB available; use a coarser "
+                         "capsule.grid, or --force to try anyway")
+
+
+def normal_cosines(x: np.ndarray, tris: np.ndarray) -> np.ndarray:
+    """Per triangle, the smallest cosine between its normal and its nodes' (area-weighted) normals
+    (NumPy twin of kernels/health.py triangle_health's min_cos)."""
+    cr = np.cross(x[tris[:, 1]] - x[tris[:, 0]], x[tris[:, 2]] - x[tris[:, 0]])
+    nodal = np.zeros_like(x)
+    for k in range(3):
+        np.add.at(nodal, tris[:, k], cr)
+    nodal /= np.maximum(np.linalg.norm(nodal, axis=1), 1e-300)[:, None]
+    nt = cr / np.maximum(np.linalg.norm(cr, axis=1), 1e-300)[:, None]
+    return np.min([np.einsum("ij,ij->i", nt, nodal[tris[:, k]]) for k in range(3)], axis=0)
+
+
+def solid_angle_winding(points: np.ndarray, x: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """Winding number of a closed triangulated surface (x, cells, outward) about each point: 1 inside,
+    0 outside (Van Oosterom & Strackee's solid angle of each triangle, summed / 4 pi)."""
+    a = x[cells[:, 0]][None] - points[:, None]
+    b = x[cells[:, 1]][None] - points[:, None]
+    c = x[cells[:, 2]][None] - points[:, None]
+    la, lb, lc = (np.linalg.norm(v, axis=2) for v in (a, b, c))
+    num = np.einsum("pti,pti->pt", a, np.cross(b, c))
+    den = (la * lb * lc + np.einsum("pti,pti->pt", a, b) * lc + np.einsum("pti,pti->pt", b, c) * la
+           + np.einsum("pti,pti->pt", c, a) * lb)
+    return 2.0 * np.arctan2(num, den).sum(axis=1) / (4.0 * np.pi)
+
+
+def check_geometry(scene, mesh):
+    """Refuse before any work an unstressed mesh that the run's own health checks would stop at its
+    first step (normals further apart than checks.normal_angle: a shape the grid does not resolve),
+    and capsules that overlap (a node or the centre of one inside another)."""
+    from .scene import capsule_tag
+
+    nc = mesh.n_capsules
+    lim = np.cos(np.radians(scene.checks.normal_angle))
+    for c in range(nc):
+        t0, t1 = mesh.capsule_tri_start[c], mesh.capsule_tri_start[c + 1]
+        cmin = float(normal_cosines(mesh.X, mesh.triangles[t0:t1]).min())
+        if cmin < lim:
+            ang = np.degrees(np.arccos(np.clip(cmin, -1.0, 1.0)))
+            spec, tag = scene.capsules[c], capsule_tag(c, nc)
+            what = {"table": "profile", "spheroid": "aspect"}.get(spec.shape, "grid")
+            raise SceneError(f"{tag}.{what}: the unstressed mesh does not resolve this shape (a triangle's normal is "
+                             f"{ang:.0f} degrees from its nodes' normals; checks.normal_angle = "
+                             f"{scene.checks.normal_angle:g}): use a finer {tag}.grid or a smoother shape")
+    if nc == 1:
+        return
+    cells = mesh.cells
+    cell_cap = mesh.node_capsule[cells[:, 0]]
+    parts = [slice(mesh.capsule_node_start[c], mesh.capsule_node_start[c + 1]) for c in range(nc)]
+    cen = np.array([mesh.X[p].mean(axis=0) for p in parts])
+    rad = np.array([np.linalg.norm(mesh.X[p] - cen[c], axis=1).max() for c, p in enumerate(parts)])
+    for i in range(nc):
+        for j in range(nc):
+            if i == j or np.linalg.norm(cen[i] - cen[j]) >= rad[i] + rad[j]:
+                continue
+            pts = np.vstack([mesh.X[parts[i]], cen[i]])  # its nodes and its centre (coincident capsules)
+            near = np.linalg.norm(pts - cen[j], axis=1) < rad[j]
+            if near.any() and (solid_angle_winding(pts[near], mesh.X, cells[cell_cap == j]) > 0.5).any():
+                raise SceneError(f"{capsule_tag(i, nc)}.center = {list(scene.capsules[i].center)!r}: capsule {i} "
+                                 f"overlaps capsule {j} (centre {list(scene.capsules[j].center)!r}); move them apart")
+
+
+def build_mesh(scene, force: bool = False) -> gridmod.Mesh:
+    """Every capsule of the scene meshed by its family, placed at its centre, concatenated; refused
+    (SceneError) when too large (check_size), unresolved at rest or overlapping (check_geometry)."""
+    check_size(scene, force)
     grids, positions = [], []
     for spec in scene.capsules:
         g, X = MESHES.get(spec.mesh).build(spec)
         grids.append(g)
         positions.append(X + np.asarray(spec.center, dtype=np.float64))
-    return gridmod.concatenate(grids, positions)
+    mesh = gridmod.concatenate(grids, positions)
+    check_geometry(scene, mesh)
+    return mesh

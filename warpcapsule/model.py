@@ -142,10 +142,11 @@ class Model:
         return wp.zeros(shape, dtype=dtype, device=self.device)
 
     @classmethod
-    def from_scene(cls, scene, device: str = "cpu", precision: str = "fp64") -> "Model":
+    def from_scene(cls, scene, device: str = "cpu", precision: str = "fp64", force: bool = False) -> "Model":
+        """force: build a mesh larger than the host-memory check allows (mesh.check_size)."""
         check_precision(precision)
         check_device(device)
-        mesh = build_mesh(scene)
+        mesh = build_mesh(scene, force)
         law = laws.get(scene.membrane.law)
         cap_law = [law.id] * mesh.n_capsules
         cap_params = [law.params(scene.membrane.G, scene.membrane.C)] * mesh.n_capsules

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import os
+import shutil
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,9 +27,91 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from .errors import SceneError
 from .layout import FORMAT_VERSION, describe
 
 FRAME_GROUPS = ("diagnostics", "frames", "checkpoint")
+
+
+def is_locked(path) -> bool:
+    """Whether another process holds the HDF5 writer's lock on `path` (HDF5 takes an exclusive flock
+    while a file is open for writing; POSIX only, elsewhere False)."""
+    try:
+        import fcntl
+    except ImportError:
+        return False
+    try:
+        with open(path, "rb") as fh:
+            try:
+                fcntl.flock(fh, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return True
+            fcntl.flock(fh, fcntl.LOCK_UN)
+    except OSError:
+        return False
+    return False
+
+
+def check_output_path(path, overwrite: bool = False, protect=(), option: str = "-o", need_bytes: int = 0) -> Path:
+    """An output file name that is safe to write, or a SceneError naming `option` and why not, before
+    any work: not empty, not a folder, in an existing writable folder, a name the file system takes,
+    room for about need_bytes; an existing file only with overwrite, never one of `protect` (the
+    scene file) and never a run another process is writing."""
+    text = "" if path is None else str(path)
+    name = f"{option} {text!r}"
+    if not text.strip():
+        raise SceneError(f"{name}: empty; give a file name such as out.h5")
+    p = Path(text)
+    if text.endswith(("/", "\\")):
+        raise SceneError(f"{name}: is a folder; give a file name, e.g. {str(p / 'out.h5')!r}")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.exists():
+        raise SceneError(f"{name[:80]}: the folder {str(parent)[:80]!r} does not exist")
+    if not parent.is_dir():
+        raise SceneError(f"{name}: {str(parent)!r} is not a folder")
+    try:
+        name_max = os.pathconf(parent, "PC_NAME_MAX")
+    except (OSError, ValueError, AttributeError):
+        name_max = 255
+    if len(p.name.encode()) > name_max:
+        raise SceneError(f"{name[:60]}...: the file name is {len(p.name.encode())} bytes; this file system "
+                         f"takes at most {name_max}")
+    if p.is_dir():
+        raise SceneError(f"{name}: is a folder; give a file name, e.g. {str(p / 'out.h5')!r}")
+    if p.exists() or p.is_symlink():
+        for q in protect:
+            if q is not None and Path(q).exists() and p.exists() and os.path.samefile(p, q):
+                raise SceneError(f"{name}: is the scene file itself; give another output name")
+        if not overwrite:
+            raise SceneError(f"{name}: exists; give another name, or --overwrite to replace it")
+        if not p.is_file():
+            raise SceneError(f"{name}: exists and is not a regular file")
+        if is_locked(p):
+            raise SceneError(f"{name}: is open for writing by another run; give another name")
+        if not os.access(p, os.W_OK):
+            raise SceneError(f"{name}: exists and is read-only")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise SceneError(f"{name}: the folder {str(parent)!r} is not writable")
+    free = shutil.disk_usage(parent).free
+    if free < max(need_bytes, 1 << 20):
+        raise SceneError(f"{name}: the file needs about {max(need_bytes, 1 << 20) / 1e6:.3g} MB and the device "
+                         f"holding {str(parent)!r} has {free / 1e6:.3g} MB free")
+    return p
+
+
+def estimate_bytes(scene, n_nodes: int) -> int:
+    """About how large a run's file will grow: frames x (positions, velocity, fields) (an upper bound
+    for dt = "auto", whose steps are at most 0.9 times the explicit limit but usually near it)."""
+    from . import stepper
+
+    t, o = scene.time, scene.output
+    if o.interval > 0:
+        frames = t.t_end / o.interval + 2
+    else:
+        dt = float(t.dt) if t.dt != "auto" else 0.9 * stepper.scene_dt_limit(scene)
+        frames = t.t_end / max(dt, 1e-300) / o.every + 2
+    per_node = 8 * 3 * (2 + (1 if o.frames else 0) + (3 if o.fields else 0))
+    return int(min(frames, 1e15) * (per_node * n_nodes + 4096))
 
 
 def _now() -> str:
@@ -46,11 +130,20 @@ class H5Writer:
 
     # -- opening ---------------------------------------------------------------------------------
     @classmethod
-    def create(cls, path, model, meta: dict | None = None) -> "H5Writer":
+    def create(cls, path, model, meta: dict | None = None, overwrite: bool = False) -> "H5Writer":
+        """A new run file; an existing one only with overwrite (checked: check_output_path)."""
         from . import __version__
         import warp
 
-        f = h5py.File(Path(path), "w")
+        p = Path(path)
+        if p.exists() and not overwrite:
+            raise SceneError(f"-o {str(p)!r}: exists; give another name, or --overwrite to replace it")
+        if p.exists() and is_locked(p):
+            raise SceneError(f"-o {str(p)!r}: is open for writing by another run; give another name")
+        try:
+            f = h5py.File(p, "w" if overwrite else "x")
+        except FileExistsError:
+            raise SceneError(f"-o {str(p)!r}: exists (another run created it); give another name") from None
         a = f.attrs
         a["format_version"] = FORMAT_VERSION
         a["scene"] = model.scene.to_toml()
@@ -210,11 +303,18 @@ class H5Writer:
         self.f.flush()
 
     def close(self, status: str, reason: str = "", **attrs):
+        """Final status and attributes. A file that cannot take them (a full device) keeps its last
+        flushed frame and says "running"; the error goes to the caller's reason, not over it."""
         if self.f.id.valid:
-            if self._dt:  # steps after the last frame (a stop between frames)
-                self._write_dts()
-            self.set(status=status, reason=reason, **attrs)
-            self.f.close()
+            try:
+                if self._dt:  # steps after the last frame (a stop between frames)
+                    self._write_dts()
+                self.set(status=status, reason=reason, **attrs)
+            finally:
+                try:
+                    self.f.close()
+                except OSError:
+                    pass
 
 
 @dataclass
@@ -265,9 +365,28 @@ class Run:
         return json.loads(self.attrs.get("resumes", "[]"))
 
 
+def open_run(path) -> h5py.File:
+    """A run file opened for reading, or a SceneError saying why it is not one."""
+    path = Path(path)
+    if not path.exists():
+        raise SceneError(f"{str(path)!r}: no such file")
+    if path.is_dir():
+        raise SceneError(f"{str(path)!r}: is a folder, not a run file (OUT.h5)")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as e:
+        why = "is open for writing by a run" if is_locked(path) else f"is not a readable HDF5 file ({e})"
+        raise SceneError(f"{str(path)!r}: {why}") from None
+    missing = [g for g in ("diagnostics", "frames", "mesh") if g not in f] + (["scene"] if "scene" not in f.attrs else [])
+    if missing:
+        f.close()
+        raise SceneError(f"{str(path)!r}: not a warpcapsule run file (no {', '.join(missing)})")
+    return f
+
+
 def read_run(path) -> Run:
     path = Path(path)
-    with h5py.File(path, "r") as f:
+    with open_run(path) as f:
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
         n = int(attrs.get("complete_frames", len(f["diagnostics"]["t"]) if "t" in f["diagnostics"] else 0))
         diag = {}

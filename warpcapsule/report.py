@@ -19,6 +19,7 @@ import numpy as np
 
 from . import theory
 from .analysis import marker_period
+from .errors import SceneError
 from .output import read_run
 
 
@@ -34,9 +35,11 @@ def write_report(path, out=None) -> list:
     import matplotlib.pyplot as plt
 
     path = Path(path)
+    run = read_run(path)  # a file that is no run is refused before anything is made
     out = Path(out) if out else path.with_name(path.stem + "_report")
+    if out.exists() and not out.is_dir():
+        raise SceneError(f"--out {str(out)!r}: exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
-    run = read_run(path)
     scene = run.scene
     t = run.t
     written = []

@@ -20,10 +20,28 @@ from pathlib import Path
 from typing import Any
 
 from .errors import SceneError
-from .schema import SCHEMA, Key, parse_grids, schema_markdown
+from .schema import MAX_STEPS, SCHEMA, Key, parse_grids, schema_markdown
 
 __all__ = ["Scene", "Section", "SceneError", "SCHEMA", "Key", "load", "from_dict", "default", "dumps",
            "parse_grids", "parse_overrides", "schema_markdown"]
+
+
+def _toml_string(v: str) -> str:
+    """A TOML basic string: backslash, quote and control characters escaped."""
+    out = []
+    for ch in v:
+        if ch in ('"', "\\"):
+            out.append("\\" + ch)
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04X}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
+def _toml_key(k) -> str:
+    k = str(k)
+    return k if k and all(c.isascii() and (c.isalnum() or c in "_-") for c in k) else _toml_string(k)
 
 
 def _toml_value(v) -> str:
@@ -32,11 +50,11 @@ def _toml_value(v) -> str:
     if isinstance(v, (int, float)):
         return repr(v)
     if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        return _toml_string(v)
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_toml_value(k) for k in v) + "]"
     if isinstance(v, dict):
-        return "{" + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + "}"
+        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + "}"
     raise TypeError(f"cannot write {type(v).__name__} to TOML")
 
 
@@ -46,8 +64,8 @@ def dumps(d: dict) -> str:
     for sec, body in d.items():
         tables = body if isinstance(body, list) else [body]
         for tab in tables:
-            out.append(f"[[{sec}]]" if isinstance(body, list) else f"[{sec}]")
-            out += [f"{k} = {_toml_value(v)}" for k, v in tab.items()]
+            out.append(f"[[{_toml_key(sec)}]]" if isinstance(body, list) else f"[{_toml_key(sec)}]")
+            out += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in tab.items()]
             out.append("")
     return "\n".join(out)
 
@@ -153,29 +171,42 @@ def _check_value(section: str, key: str, spec: Key, value):
         ok = True
     if not ok:
         allowed = " or ".join(k.__name__ for k in kinds)
-        raise SceneError(f"{name} = {value!r}: must be of type {allowed}")
+        raise SceneError(f"{name} = {_show(value)}: must be of type {allowed}")
+    if isinstance(value, float) and not math.isfinite(value):
+        raise SceneError(f"{name} = {value!r}: must be finite")
     if spec.choices is not None and value not in spec.choices:
-        raise SceneError(f"{name} = {value!r}: allowed values are {', '.join(map(repr, spec.choices))}")
+        raise SceneError(f"{name} = {_show(value)}: allowed values are {', '.join(map(repr, spec.choices))}")
     if spec.check is not None:
         msg = spec.check(value)
         if msg:
-            raise SceneError(f"{name} = {value!r}: {msg}")
-    if isinstance(value, float) and not math.isfinite(value):
-        raise SceneError(f"{name} = {value!r}: must be finite")
+            raise SceneError(f"{name} = {_show(value)}: {msg}")
 
 
-def _section(name: str, raw: dict | None) -> Section:
+def _show(value, limit: int = 80) -> str:
+    """repr of a value, shortened for a message."""
+    r = repr(value)
+    return r if len(r) <= limit else r[: limit - 5] + " ...]"
+
+
+def capsule_tag(i: int, n: int) -> str:
+    """How messages name capsule i of n: "capsule", or "capsule.1" when there are several."""
+    return "capsule" if n == 1 else f"capsule.{i}"
+
+
+def _section(name: str, raw: dict | None, label: str | None = None) -> Section:
+    """A validated section; `label` names it in messages (default: its name)."""
     raw = {} if raw is None else raw
+    label = label or name
     if not isinstance(raw, dict):
-        raise SceneError(f"[{name}] must be a table")
+        raise SceneError(f"[{label}] must be a table")
     schema = SCHEMA[name]
     unknown = sorted(set(raw) - set(schema))
     if unknown:
-        raise SceneError(f"{name}.{unknown[0]}: unknown key; allowed keys of [{name}] are {', '.join(schema)}")
+        raise SceneError(f"{label}.{unknown[0]}: unknown key; allowed keys of [{name}] are {', '.join(schema)}")
     vals = {}
     for k, spec in schema.items():
         v = raw.get(k, spec.default)
-        _check_value(name, k, spec, v)
+        _check_value(label, k, spec, v)
         if isinstance(v, int) and isinstance(spec.default, float) and not isinstance(v, bool):
             v = float(v)
         vals[k] = _frozen(v) if isinstance(v, list) else v
@@ -191,9 +222,10 @@ def from_dict(d: dict, source: str = "") -> Scene:
     caps_list = caps_raw if isinstance(caps_raw, list) else [caps_raw]
     if not caps_list:
         raise SceneError("capsule: need at least one capsule")
-    caps = tuple(_section("capsule", c) for c in caps_list)
+    nc = len(caps_list)
+    caps = tuple(_section("capsule", c, capsule_tag(i, nc)) for i, c in enumerate(caps_list))
     for i, c in enumerate(caps):
-        tag = "capsule" if len(caps) == 1 else f"capsule[{i}]"
+        tag = capsule_tag(i, nc)
         if c.shape == "table" and not c.profile:
             raise SceneError(f'{tag}.profile: shape = "table" needs a profile ("evans-fung", a CSV path or {{r, z}})')
         if c.shape != "table" and c.profile:
@@ -211,6 +243,10 @@ def from_dict(d: dict, source: str = "") -> Scene:
         adaptive = [k for k, v in stepper.INTEGRATORS.items() if v.adaptive]
         raise SceneError(f'time.dt = "auto": needs an adaptive time.integrator ({", ".join(map(repr, adaptive))}), '
                          f"not {sc['time'].integrator!r}; or give time.dt a number")
+    t = sc["time"]
+    if t.dt != "auto" and t.t_end / t.dt > MAX_STEPS:
+        raise SceneError(f"time.dt = {t.dt!r}: t_end / dt = {t.t_end / t.dt:.3g} steps; at most {MAX_STEPS:g} "
+                         '(a larger time.dt, or "auto")')
     from .components import FORCES
 
     err = FORCES.get(sc["membrane"].forces).check_scene(caps, sc)
@@ -226,17 +262,33 @@ def _parse_value(text: str):
         return text
 
 
+PER_CAPSULE_ONLY = ("center",)  # capsule keys that cannot be one value for several capsules
+
+
 def _set_dotted(d: dict, dotted: str, value):
+    """Apply one override: section.key, or capsule.<i>.key for capsule i of several."""
     parts = dotted.split(".")
-    if len(parts) != 2:
-        raise SceneError(f"--set {dotted}: expected section.key=value")
-    sec, key = parts
+    if any(not p for p in parts) or len(parts) not in (2, 3):
+        raise SceneError(f"--set {dotted}: expected section.key=value (or capsule.<i>.key=value)")
+    sec, key = parts[0], parts[-1]
     if sec not in SCHEMA:
-        raise SceneError(f"{sec}: unknown section; allowed sections are {', '.join(SCHEMA)}")
+        raise SceneError(f"--set {dotted}: unknown section {sec!r}; allowed sections are {', '.join(SCHEMA)}")
     if key not in SCHEMA[sec]:
-        raise SceneError(f"{sec}.{key}: unknown key; allowed keys of [{sec}] are {', '.join(SCHEMA[sec])}")
-    if sec == "capsule" and isinstance(d.get("capsule"), list):
-        for c in d["capsule"]:
+        raise SceneError(f"--set {dotted}: unknown key {key!r}; allowed keys of [{sec}] are {', '.join(SCHEMA[sec])}")
+    caps = d.get("capsule")
+    if len(parts) == 3:
+        n = len(caps) if isinstance(caps, list) else 1
+        if sec != "capsule" or not parts[1].isdigit() or int(parts[1]) >= n:
+            raise SceneError(f"--set {dotted}: capsule.<i>.key needs a capsule index 0..{n - 1}")
+        if isinstance(caps, list):
+            caps[int(parts[1])][key] = value
+        else:
+            d.setdefault("capsule", {})[key] = value
+    elif sec == "capsule" and isinstance(caps, list):
+        if key in PER_CAPSULE_ONLY and len(caps) > 1:
+            raise SceneError(f"--set {dotted}: the scene has {len(caps)} capsules; set each one's, e.g. "
+                             f"capsule.1.{key}=...")
+        for c in caps:
             c[key] = value
     else:
         d.setdefault(sec, {})[key] = value
@@ -252,15 +304,27 @@ def parse_overrides(items) -> dict:
     return out
 
 
+def read_text(path) -> str:
+    """The text of a scene file, or a SceneError saying why it cannot be one."""
+    p = Path(path)
+    if not p.exists():
+        raise SceneError(f"scene file {str(p)!r} does not exist")
+    if p.is_dir():
+        raise SceneError(f"scene file {str(p)!r} is a directory; give a TOML file")
+    try:
+        return p.read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:
+        raise SceneError(f"scene file {str(p)!r} is not UTF-8 text (byte {e.start}); give a TOML file") from None
+    except OSError as e:
+        raise SceneError(f"scene file {str(p)!r} cannot be read: {e.strerror or e}") from None
+
+
 def load(path: str | Path | None = None, overrides: dict | None = None, text: str | None = None) -> Scene:
     """Load and validate a scene from a TOML file (or text), applying dotted overrides."""
     if text is None:
         if path is None:
             raise SceneError("no scene given")
-        p = Path(path)
-        if not p.exists():
-            raise SceneError(f"scene file {str(p)!r} does not exist")
-        text = p.read_text()
+        text = read_text(path)
     try:
         d = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:

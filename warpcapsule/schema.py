@@ -33,10 +33,27 @@ def _positive(v):
     return None if v > 0 else "must be > 0"
 
 
+def _between(lo, hi, why=""):
+    def check(v):
+        return None if lo <= v <= hi else f"must be in [{lo:g}, {hi:g}]{why}"
+
+    return check
+
+
 def _dt(v):
     if isinstance(v, str):
         return None if v == "auto" else 'must be a number > 0 or "auto"'
-    return _positive(v)
+    if not math.isfinite(v):
+        return "must be finite"
+    return None if v >= DT_MIN else f"must be >= {DT_MIN:g} (or \"auto\")"
+
+
+DT_MIN = 1e-9  # the smallest fixed step (units 1/k)
+MAX_STEPS = 1e9  # the most fixed steps a scene may ask for (t_end / dt)
+
+
+def _number(k) -> bool:
+    return isinstance(k, (int, float)) and not isinstance(k, bool) and math.isfinite(k)
 
 
 def _grid(v):
@@ -68,8 +85,10 @@ def parse_grids(text: str, field: str = "--grids") -> list:
 
 
 def _vec3(v):
-    if len(v) != 3 or not all(isinstance(k, (int, float)) and not isinstance(k, bool) for k in v):
-        return "must be a list of 3 numbers"
+    if len(v) != 3 or not all(_number(k) for k in v):
+        return "must be a list of 3 finite numbers"
+    if max(abs(k) for k in v) > 1e6:
+        return "must lie within 1e6 of the origin (units a)"
     return None
 
 
@@ -78,8 +97,8 @@ def _schedule(v):
         return "must be a list of [t, rate] pairs"
     last = -math.inf
     for p in v:
-        if not (isinstance(p, list) and len(p) == 2 and all(isinstance(k, (int, float)) for k in p)):
-            return "must be a list of [t, rate] pairs of numbers"
+        if not (isinstance(p, list) and len(p) == 2 and all(_number(k) for k in p)):
+            return "must be a list of [t, rate] pairs of finite numbers"
         if p[0] <= last:
             return "times must increase"
         last = p[0]
@@ -96,7 +115,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
                     MESHES.names()),
         "shape": Key("sphere", str, "unstressed shape", ("sphere", "spheroid", "table")),
         "grid": Key([16, 8], list, "[N, M]: N azimuthal, M meridional intervals (seed §3)", check=_grid),
-        "aspect": Key(1.0, NUM, "spheroid: b/c of the generating ellipse (> 1 oblate, < 1 prolate)", check=_positive),
+        "aspect": Key(1.0, NUM, "spheroid: b/c of the generating ellipse (> 1 oblate, < 1 prolate)",
+                      check=_between(0.05, 20.0, " (no practical grid resolves a flatter or longer spheroid)")),
         "theta0": Key(0.0, NUM, "initial inclination of the major axis of the xy-trace to x (radians)"),
         "axis": Key("in-plane", str, "shape symmetry axis: in the shear plane, or along the vorticity (z)",
                     ("in-plane", "vorticity")),
@@ -120,10 +140,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "time": {
         "dt": Key("auto", (int, float, str), 'time step k dt, or "auto": adaptive (embedded error estimate, '
                   'capped at the explicit stability estimate)', check=_dt),
-        "t_end": Key(2.0, NUM, "final time k t", check=_positive),
+        "t_end": Key(2.0, NUM, "final time k t", check=lambda v: None if 0 < v <= 1e6 else "must be in (0, 1e6]"),
         "integrator": Key("rk23", str, "explicit integrator: euler, rk2, rk3, rk4, rk23 (adaptive)", None),  # registry
         "tol": Key(1e-5, NUM, 'dt = "auto": largest local error of a step in node position (units of a)',
-                   check=_positive),
+                   check=lambda v: None if 0 < v <= 0.1 else "must be in (0, 0.1]"),
         "dt_max": Key(0.05, NUM, 'dt = "auto": largest step', check=_positive),
     },
     "numerics": {

@@ -49,6 +49,31 @@ def spheroid_profile(aspect: float) -> Profile:
     return Profile(f"spheroid(b/c={aspect:g})", lambda a: b * np.sin(a), lambda a: c * np.cos(a))
 
 
+def _check_simple(rs, zs, n: int = 600):
+    """The spline through a profile table must stay off the axis between its poles and must not cross
+    itself (a surface of revolution that folds through itself is no capsule)."""
+    ss = np.linspace(0.0, 1.0, n + 1)
+    r, z = rs(ss), zs(ss)
+    if np.any(r[1:-1] <= 0):
+        raise ValueError("capsule.profile: the curve through the points reaches the axis between the poles "
+                         "(r <= 0 between them); give more points or a smoother profile")
+    p = np.stack([r, z], 1)
+    a, b = p[:-1], p[1:]  # segments
+    d = b - a
+    # segment i against segment j > i + 1: proper crossings by orientation signs
+    cross = lambda u, v: u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]  # noqa: E731
+    o1 = cross(d[:, None], b[None] - a[:, None])  # a_i b_i vs b_j
+    o2 = cross(d[:, None], a[None] - a[:, None])
+    o3 = cross(d[None], a[:, None] - a[None])
+    o4 = cross(d[None], b[:, None] - a[None])
+    hit = (o1 * o2 < 0) & (o3 * o4 < 0)
+    hit &= np.abs(np.arange(n)[:, None] - np.arange(n)[None]) > 1
+    if hit.any():
+        i = int(np.argwhere(hit)[0][0])
+        raise ValueError(f"capsule.profile: the curve through the points crosses itself (near r = {r[i]:.3g}, "
+                         f"z = {z[i]:.3g}); the points must run once from one pole to the other")
+
+
 def table_profile(r, z) -> Profile:
     """A profile given as points (r_k, z_k) from one pole (r = 0) to the other (r = 0).
 
@@ -76,6 +101,7 @@ def table_profile(r, z) -> Profile:
     z_ext = np.concatenate([z[k:0:-1], z, z[-2 : -2 - k : -1]])
     rs = CubicSpline(s_ext, r_ext)
     zs = CubicSpline(s_ext, z_ext)
+    _check_simple(rs, zs)
     # volume V = pi int r^2 |dz| and centroid, by dense quadrature of the spline
     ss = np.linspace(0.0, 1.0, 20001)
     rr, zz = rs(ss), zs(ss)

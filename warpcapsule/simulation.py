@@ -26,7 +26,8 @@ from __future__ import annotations
 import time as _time
 from dataclasses import dataclass, field
 
-import h5py
+import os
+
 import numpy as np
 import warp as wp
 
@@ -87,11 +88,11 @@ class Simulation:
     """model: a Model; state: where to start (default: State.initial); writer: an open H5Writer to
     append to (resume) instead of a new file at `path`; checks: extra per-step checks f(sim, x_host)
     (replacing the health monitor); frame_callbacks f(sim, x, u) -> arrays for /frames; frame_checks
-    f(sim, diag) that may raise StopRun."""
+    f(sim, diag) that may raise StopRun; overwrite: replace an existing file at `path`."""
 
     def __init__(self, model, path=None, progress: bool = False, checks=None, meta: dict | None = None,
                  frame_callbacks=(), frame_checks=(), state: State | None = None, writer: H5Writer | None = None,
-                 history: dict | None = None):
+                 history: dict | None = None, overwrite: bool = False):
         self.model = model
         sc = self.scene = model.scene
         self.velocity = model.velocity()
@@ -101,7 +102,7 @@ class Simulation:
         self.x_new = model.zeros(model.types.vec3, model.n_nodes)
         self.k_adv = advect.build(model.scalar)
         self.diag = dg.Diagnostics(model)
-        self.path, self.progress, self.meta = path, progress, meta or {}
+        self.path, self.progress, self.meta, self.overwrite = path, progress, meta or {}, overwrite
         self.checks = [] if checks is None else list(checks)
         self.frame_callbacks, self.frame_checks = list(frame_callbacks), list(frame_checks)
         self.analyses = an.analyses_for(self)
@@ -305,7 +306,7 @@ class Simulation:
         edges = [0.0] + cuts
         segments = [(a, b) for a, b in zip(edges[:-1], edges[1:]) if b > st.t]
         if self.writer is None and self.path is not None:
-            self.writer = H5Writer.create(self.path, self.model, self.meta)
+            self.writer = H5Writer.create(self.path, self.model, self.meta, self.overwrite)
         if self.progress:
             from tqdm import tqdm
 
@@ -341,9 +342,12 @@ class Simulation:
             st.wall = self._wall_base + (_time.perf_counter() - self._wall0)
             self.outcome = self._outcomes()
             if self.writer is not None:
-                self.writer.close(status, reason, wall_time=st.wall, steps=st.step, evaluations=st.evaluations,
-                                  stop_step=st.step, stop_time=st.t, rejections=st.rejections,
-                                  outcome=",".join(self.outcome))
+                try:
+                    self.writer.close(status, reason, wall_time=st.wall, steps=st.step, evaluations=st.evaluations,
+                                      stop_step=st.step, stop_time=st.t, rejections=st.rejections,
+                                      outcome=",".join(self.outcome))
+                except OSError as e:  # e.g. a full device: the frames flushed before stay readable
+                    status, reason = "failed", f"could not finish {self.writer.f.filename}: {e}; " + reason
         return RunResult(status=status, reason=reason, steps=st.step, t=st.t, wall_time=st.wall,
                          evaluations=st.evaluations, final=final, frames=len(self.history["t"]),
                          dt_history=self.dt_history, rejections=st.rejections, outcome=self.outcome)
@@ -362,11 +366,11 @@ class Simulation:
         from . import scene as scmod
         from .model import Model
 
-        try:
-            f = h5py.File(path, "r")
-        except (OSError, FileNotFoundError) as e:
-            raise SceneError(f"resume {str(path)!r}: not a readable run file ({e})") from None
-        with f:
+        from .output import open_run
+
+        if not os.access(path, os.W_OK) and os.path.exists(path):
+            raise SceneError(f"resume {str(path)!r}: the file is read-only")
+        with open_run(path) as f:
             if "complete_frames" not in f.attrs or int(f.attrs["complete_frames"]) == 0:
                 raise SceneError(f"resume {str(path)!r}: the file holds no complete checkpoint to resume from")
             n = int(f.attrs["complete_frames"])

@@ -235,7 +235,7 @@ class EnergyForces(_Sources):
         if sections["numerics"].membrane_refine:
             for i, c in enumerate(capsules):
                 if c.grid[0] % 2:
-                    tag = "capsule" if len(capsules) == 1 else f"capsule[{i}]"
+                    tag = "capsule" if len(capsules) == 1 else f"capsule.{i}"
                     return (f"{tag}.grid = {list(c.grid)!r}: N must be even with numerics.membrane_refine = 1 "
                             "(the refinement crosses the poles onto the opposite meridian); or set it to 0")
         return None
