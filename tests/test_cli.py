@@ -68,3 +68,14 @@ def test_report_writes_the_files_it_names(tmp_path, capsys):
         assert (tmp_path / "rep" / p.rsplit("/", 1)[-1]).stat().st_size > 0
     text = (tmp_path / "rep" / "summary.md").read_text()
     assert "Sxy" in text and "T_prime" in text
+
+
+def test_pyproject_installs_every_package():
+    """A non-editable install (the README's first command) carries every subpackage of warpcapsule."""
+    import tomllib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    listed = set(tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {".".join(p.parent.relative_to(root).parts) for p in (root / "warpcapsule").rglob("__init__.py")}
+    assert found | {"warpcapsule.kernels"} == listed
