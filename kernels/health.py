@@ -13,6 +13,9 @@ copy of O(n_capsules) values:
                    k = n/2 - 1, n/2, n/2 + 1: a node-to-node pattern in the loop's own frame (radial,
                    tangential, axial) lands there; a smooth shape's content there is exponentially
                    small (warpcapsule.diagnostics.sawtooth is its twin)
+  umbrella_*       the same measure on a mesh without grid lines (geodesic): s_i = (L x)_i . n_i, the
+                   normal part of the umbrella Laplacian L x_i = x_i - mean of its neighbours, then
+                   |(L s)_i| / 3 atomically maxed per capsule (warpcapsule.geodesic.roughness is its twin)
 """
 
 import functools
@@ -114,13 +117,41 @@ def build(scalar):
         nonfinite[c] = 0
         nyquist[c] = zero
 
+    @wp.kernel(module="unique")
+    def umbrella_normal(x: wp.array(dtype=vec3), nbr_start: wp.array(dtype=int), nbr: wp.array(dtype=int),
+                        n_node: wp.array(dtype=vec3), s: wp.array(dtype=scalar)):
+        i = wp.tid()
+        k0 = nbr_start[i]
+        k1 = nbr_start[i + 1]
+        if k1 == k0:
+            return
+        m = vec3(zero, zero, zero)
+        for k in range(k0, k1):
+            m += x[nbr[k]]
+        s[i] = wp.dot(x[i] - m / scalar(k1 - k0), n_node[i])
+
+    @wp.kernel(module="unique")
+    def umbrella_roughness(s: wp.array(dtype=scalar), nbr_start: wp.array(dtype=int), nbr: wp.array(dtype=int),
+                           node_capsule: wp.array(dtype=int), out: wp.array(dtype=scalar)):
+        i = wp.tid()
+        k0 = nbr_start[i]
+        k1 = nbr_start[i + 1]
+        if k1 == k0:
+            return
+        m = zero
+        for k in range(k0, k1):
+            m += s[nbr[k]]
+        wp.atomic_max(out, node_capsule[i], wp.abs(s[i] - m / scalar(k1 - k0)) / scalar(3.0))
+
     return SimpleNamespace(node_normals=node_normals, triangle_health=triangle_health, loop_nyquist=loop_nyquist,
-                           reset=reset)
+                           reset=reset, umbrella_normal=umbrella_normal, umbrella_roughness=umbrella_roughness)
 
 
 def launch_health(k, x, tris, tri_capsule, tri_S0, tri_aspect0, node_tri_start, node_tri, loop_start, loop_nodes,
-                  loop_capsule, n_node, nonfinite, hf, nyquist):
-    """Fill nonfinite (n_caps,), hf (n_caps, 3) and nyquist (n_caps,) for positions x."""
+                  loop_capsule, n_node, nonfinite, hf, nyquist, umbrella=None):
+    """Fill nonfinite (n_caps,), hf (n_caps, 3) and nyquist (n_caps,) for positions x. umbrella:
+    (nbr_start (n+1,), nbr, node_capsule, s (n,) scratch) for the capsules without grid lines (the
+    nodes of the others have no neighbours in this CSR)."""
     wp.launch(k.reset, dim=hf.shape[0], device=x.device, inputs=[], outputs=[hf, nonfinite, nyquist])
     wp.launch(k.node_normals, dim=x.shape[0], device=x.device, inputs=[x, tris, node_tri_start, node_tri],
               outputs=[n_node])
@@ -129,4 +160,9 @@ def launch_health(k, x, tris, tri_capsule, tri_S0, tri_aspect0, node_tri_start, 
     if loop_start.shape[0] > 1:
         wp.launch(k.loop_nyquist, dim=loop_start.shape[0] - 1, device=x.device,
                   inputs=[x, loop_start, loop_nodes, loop_capsule], outputs=[nyquist])
+    if umbrella is not None:
+        nbr_start, nbr, node_capsule, s = umbrella
+        wp.launch(k.umbrella_normal, dim=x.shape[0], device=x.device, inputs=[x, nbr_start, nbr, n_node], outputs=[s])
+        wp.launch(k.umbrella_roughness, dim=x.shape[0], device=x.device, inputs=[s, nbr_start, nbr, node_capsule],
+                  outputs=[nyquist])
 

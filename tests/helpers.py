@@ -29,3 +29,15 @@ def velocity_at(model, x, t=0.0):
 def sphere_nodes(model):
     X = model.X
     return X / np.linalg.norm(X, axis=1)[:, None]
+
+
+# a small mesh of every family (tests loop over the MESHES registry with these)
+SMALL_MESH = {"latlong": {"capsule.grid": [12, 6]}, "geodesic": {"capsule.mesh": "geodesic", "capsule.subdivisions": 2}}
+
+
+def mesh_forces():
+    """Every (mesh family, membrane forces) pair that runs: the seed's forces need grid lines."""
+    from warpcapsule.components import FORCES
+    from warpcapsule.mesh import MESHES
+
+    return [(m, f) for m in MESHES for f in FORCES if f != "seed" or MESHES.get(m).grid_lines]

@@ -11,8 +11,7 @@ import numpy as np
 import pytest
 import warp as wp
 
-from helpers import make_model
-from warpcapsule.components import FORCES
+from helpers import SMALL_MESH, make_model, mesh_forces
 from warpcapsule import laws, stability
 from warpcapsule.kernels import common, membrane
 
@@ -25,10 +24,10 @@ def rotation(axis, angle):
     return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
 
 
-@pytest.mark.parametrize("forces", list(FORCES))
+@pytest.mark.parametrize("mesh, forces", mesh_forces())
 @pytest.mark.parametrize("law", list(laws.LAWS))
-def test_unstressed_and_rigid_motion_give_zero_load(device, forces, law):
-    m = make_model(device, **{"capsule.grid": [12, 6], "membrane.forces": forces, "membrane.law": law,
+def test_unstressed_and_rigid_motion_give_zero_load(device, mesh, forces, law):
+    m = make_model(device, **{**SMALL_MESH[mesh], "membrane.forces": forces, "membrane.law": law,
                               "membrane.G": 0.1, "membrane.C": 3.0})
     X = m.X
     vel = m.velocity()
@@ -95,10 +94,12 @@ def test_principal_tensions_closed_form(device, law, precision):
     np.testing.assert_allclose(Tk[0], 0.0, atol=tol * scale)
 
 
+@pytest.mark.parametrize("mesh", ["latlong", "geodesic"])
 @pytest.mark.parametrize("refine", [0, 1])
 @pytest.mark.parametrize("law", list(laws.LAWS))
-def test_energy_forces_are_the_energy_gradient(law, refine):
-    m = make_model(**{"capsule.grid": [8, 4], "membrane.law": law, "membrane.G": 0.5, "membrane.C": 2.0,
+def test_energy_forces_are_the_energy_gradient(law, refine, mesh):
+    small = {"latlong": {"capsule.grid": [8, 4]}, "geodesic": {"capsule.mesh": "geodesic", "capsule.subdivisions": 1}}
+    m = make_model(**{**small[mesh], "membrane.law": law, "membrane.G": 0.5, "membrane.C": 2.0,
                       "numerics.membrane_refine": refine})
     vel = m.velocity()
     rng = np.random.default_rng(1)

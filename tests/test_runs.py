@@ -5,16 +5,15 @@ import numpy as np
 import pytest
 import warp as wp
 
-from helpers import make_model, velocity_at
-from warpcapsule.components import FORCES
+from helpers import SMALL_MESH, make_model, mesh_forces, velocity_at
 from warpcapsule import laws, simulation, stepper, theory
 from warpcapsule.kernels import advect
 
 
-@pytest.mark.parametrize("forces", list(FORCES))
+@pytest.mark.parametrize("mesh, forces", mesh_forces())
 @pytest.mark.parametrize("law", list(laws.LAWS))
-def test_node_velocity_is_u_inf_at_t0(device, forces, law):
-    m = make_model(device, **{"capsule.grid": [12, 6], "membrane.forces": forces, "membrane.law": law})
+def test_node_velocity_is_u_inf_at_t0(device, mesh, forces, law):
+    m = make_model(device, **{**SMALL_MESH[mesh], "membrane.forces": forces, "membrane.law": law})
     X = m.X
     u, _ = velocity_at(m, X)
     u_inf = np.stack([X[:, 1], np.zeros(len(X)), np.zeros(len(X))], axis=1)

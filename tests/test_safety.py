@@ -93,9 +93,12 @@ def _wait_frames(p: Path, proc, n: int, timeout: float = 120.0):
     while time.time() - t0 < timeout:
         assert proc.poll() is None, proc.communicate()
         if p.exists() and output.is_locked(p):
-            with h5py.File(p, "r", locking=False) as f:
-                if int(f.attrs.get("complete_frames", 0)) >= n:
-                    return
+            try:  # reading behind the writer's back can catch it mid-write: try again
+                with h5py.File(p, "r", locking=False) as f:
+                    if int(f.attrs.get("complete_frames", 0)) >= n:
+                        return
+            except OSError:
+                pass
         time.sleep(0.05)
     raise AssertionError("the run wrote no frames in time")
 

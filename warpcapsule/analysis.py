@@ -25,7 +25,8 @@ the trace-free symmetric part of A, reduced by the rigid-sphere value Sigma^S_xy
 (k = 1), N1 = Sigma_xx - Sigma_yy, N2 = Sigma_yy - Sigma_zz (same reduction), the asymmetry of A,
 |A - B| / |B|, and the intrinsic viscosity [mu] = (5/2) Sigma_xy / Sigma^S_xy (mu_eff = mu (1 + [mu] phi)).
 
-Tank-treading (output.tank_treading): the nodes of the ring nearest the mid-plane are material
+Tank-treading (output.tank_treading): the nodes nearest the mid-plane (the latlong ring, the geodesic
+band within half an edge) are material
 markers; their angles about the trace centroid go to /frames/marker_angle, and the reduced period
 T' = k T / (4 pi) with T = oint dl / u_t (the time for a material point to go round the steady trace,
 seed §4.5) and the mean tangential speed go to /diagnostics. A rigid sphere gives T' = 1.
@@ -39,17 +40,24 @@ import numpy as np
 
 from . import diagnostics as dg
 from .components.forces import SeedTensions
+from .geodesic import node_normals
+from .mesh import MESHES
 from .kernels import membrane
 from .reference import triangle_areas
 
 SIGMA_S = 10.0 / 3.0 * math.pi  # rigid-sphere stresslet Sigma^S_xy / (mu a^3 k)
 
 
-def trace_interpolation(x: np.ndarray, meridians: np.ndarray, z0: float):
-    """(nodes (N, 4), weights (N, 4), points (N, 3)) of the trace z = z0 (diagnostics.trace_crossings):
-    a nodal field f on the trace is f[nodes] @ weights."""
-    nodes, w = dg.trace_crossings(x, meridians, z0)
-    return nodes, w, np.einsum("na,nad->nd", w, x[nodes])
+def trace_interpolation(x: np.ndarray, mesh, c: int, z0: float):
+    """(interpolate, points (P, 3)) of capsule c's trace z = z0 (its mesh family's `trace`):
+    interpolate(f) is the nodal field f (n, ...) at the trace points."""
+    W = MESHES.get(mesh.grids[c].family).trace(x, mesh, c, z0)
+
+    def interpolate(f):
+        f = np.asarray(f)
+        return (W @ f.reshape(f.shape[0], -1)).reshape((W.shape[0],) + f.shape[1:])
+
+    return interpolate, W @ x
 
 
 def trace_geometry(pts: np.ndarray):
@@ -115,25 +123,23 @@ class MembraneFields:
     name = "fields"
 
     def __init__(self, sim):
-        self.seed = SeedTensions(sim.model)
-        self.tri = TriangleTensions(sim) if hasattr(sim.velocity.forces, "energy") else None
+        if hasattr(sim.velocity.forces, "energy"):
+            self.tri, self.seed = TriangleTensions(sim), None
+        else:
+            self.tri, self.seed = None, SeedTensions(sim.model)
 
-    def node_tensions(self, x_wp):
-        """The seed's central-difference nodal tensions, normals and stretches."""
-        self.seed.evaluate(x_wp)
-        o = self.seed.outputs
-        return tuple(o[k].numpy().astype(np.float64) for k in ("node_T", "node_n", "node_stretch"))
-
-    def scheme_tensions(self, sim):
-        """Nodal tensions, normals and stretches of the scheme that moves the capsule."""
-        Tc, nn, st = self.node_tensions(sim.state.x)
+    def scheme_tensions(self, sim, x):
+        """Nodal tensions, normals and stretches of the scheme that moves the capsule: the seed's
+        central differences, or the energy triangles' averaged to the nodes (normals: area-weighted)."""
         if self.tri is None:
-            return Tc, nn, st
+            self.seed.evaluate(sim.state.x)
+            o = self.seed.outputs
+            return tuple(o[k].numpy().astype(np.float64) for k in ("node_T", "node_n", "node_stretch"))
         Tn, stn = self.tri.nodal(sim)
-        return Tn, nn, stn
+        return Tn, node_normals(x, sim.model.mesh.triangles), stn
 
     def __call__(self, sim, x, u, diag):
-        Tn, nn, st = self.scheme_tensions(sim)
+        Tn, nn, st = self.scheme_tensions(sim, x)
         w, v = np.linalg.eigh(Tn)  # ascending; the normal direction carries the zero eigenvalue
         # the two tangential eigenpairs: drop the one whose vector is closest to the normal
         normalness = np.abs(np.einsum("nij,ni->nj", v, nn))
@@ -147,9 +153,8 @@ class MembraneFields:
         mesh = sim.model.mesh
         scal = {"T_max": np.zeros(mesh.n_capsules), "thickness_min": np.zeros(mesh.n_capsules)}
         for c in range(mesh.n_capsules):
-            nodes, wts, pts = trace_interpolation(x, mesh.meridians[c], diag["centroid"][c, 2])
+            interp, pts = trace_interpolation(x, mesh, c, diag["centroid"][c, 2])
             ang, tang, dl, _ = trace_geometry(pts)
-            interp = lambda f: np.einsum("na,na...->n...", wts, f[nodes])  # noqa: E731
             Tt = interp(Tn)
             ut = np.einsum("nd,nd->n", interp(u), tang)
             sfx = "" if mesh.n_capsules == 1 else f"_{c}"
@@ -232,7 +237,7 @@ class TankTreading:
         mesh = sim.model.mesh
         self.rings = []
         for c, g in enumerate(mesh.grids):
-            self.rings.append(mesh.rings[c][(g.M // 2) - 1])  # the ring nearest the mid-plane
+            self.rings.append(MESHES.get(g.family).markers(mesh, c))  # nodes near the mid-plane
 
     def __call__(self, sim, x, u, diag):
         mesh = sim.model.mesh
@@ -240,9 +245,9 @@ class TankTreading:
         out = {"T_prime": np.zeros(nc), "u_t_mean": np.zeros(nc)}
         arrays = {}
         for c in range(nc):
-            nodes, wts, pts = trace_interpolation(x, mesh.meridians[c], diag["centroid"][c, 2])
+            interp, pts = trace_interpolation(x, mesh, c, diag["centroid"][c, 2])
             ang, tang, dl, cen = trace_geometry(pts)
-            ut = np.einsum("nd,nd->n", np.einsum("na,na...->n...", wts, u[nodes]), tang)
+            ut = np.einsum("nd,nd->n", interp(u), tang)
             # clockwise tank-treading in simple shear: u_t < 0 around the counterclockwise trace
             speed = -0.5 * (ut + np.roll(ut, -1))
             period = np.sum(dl / speed) if np.all(speed > 0) else np.nan

@@ -2,10 +2,12 @@
 
 D_xy (seed §4.2) = (L - B) / (L + B), with L and B the maximum and minimum distance from the
 centroid of the trace of the capsule in the plane z = z_c through its centroid. The trace is found
-by interpolation, not from node radii: along every meridian (eta-line) the crossing of z = z_c is
-located with a cubic through the four nearest nodes, and the N crossing points are joined by a
-periodic cubic spline in the azimuthal index; L and B are taken on 2048 points of the spline and
-refined by a parabola through the extremum and its neighbours. theta is the inclination of the
+by interpolation, not from node radii, by the capsule's mesh family (mesh.py): on the latlong grid,
+along every meridian (eta-line) the crossing of z = z_c is located with a cubic through the four
+nearest nodes; on the geodesic mesh, the surface's edges crossing the plane give a closed polygon,
+resampled evenly in arc length. The crossing points are joined by a periodic cubic spline in their
+index; L and B are taken on 2048 points of the spline and refined by a parabola through the
+extremum and its neighbours. theta is the inclination of the
 direction of L to the x axis, in (-pi/2, pi/2].
 """
 
@@ -66,12 +68,6 @@ def trace_crossings(x: np.ndarray, meridian_nodes: np.ndarray, z0: float):
             w[j, a] = np.prod([(r - o) / (sl[a] - o) for o in others])
         nodes[j] = meridian_nodes[j][lo:lo + 4]
     return nodes, w
-
-
-def trace_points(x: np.ndarray, meridian_nodes: np.ndarray, z0: float) -> np.ndarray:
-    """(N, 3) points where each meridian crosses the plane z = z0 (`trace_crossings`)."""
-    nodes, w = trace_crossings(x, meridian_nodes, z0)
-    return np.einsum("na,nad->nd", w, x[nodes])
 
 
 def trace_spline(pts: np.ndarray):
@@ -181,6 +177,9 @@ class Diagnostics:
         self.w = mesh.tri_weight
         self.tstart = mesh.capsule_tri_start
         self.V0, self.S0 = volume_area(mesh.X, self.tris, self.w, self.tstart)
+        from .mesh import MESHES
+
+        self.families = [MESHES.get(g.family) for g in mesh.grids]
 
     def __call__(self, x: np.ndarray, u: np.ndarray | None = None) -> dict:
         mesh = self.model.mesh
@@ -190,10 +189,10 @@ class Diagnostics:
         out["volume"] = V / self.V0
         out["area"] = S / self.S0
         for c in range(mesh.n_capsules):
-            pts = trace_points(x, mesh.meridians[c], cen[c, 2])
-            D, th, L, B, _ = deformation(pts)
+            fam = self.families[c]
+            D, th, L, B, _ = deformation(fam.trace(x, mesh, c, cen[c, 2]) @ x)
             out["D_xy"][c], out["theta"][c], out["L"][c], out["B"][c] = D, th, L, B
-            out["sawtooth"][c] = sawtooth(x, mesh.rings[c], mesh.meridians[c])
+            out["sawtooth"][c] = fam.roughness(x, mesh, c)
             if u is not None:
                 n0, n1 = mesh.capsule_node_start[c], mesh.capsule_node_start[c + 1]
                 out["umax"][c] = np.linalg.norm(u[n0:n1], axis=1).max()

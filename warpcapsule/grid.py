@@ -25,7 +25,9 @@ from . import shapes
 
 @dataclass(frozen=True)
 class Grid:
-    """Topology of one capsule's N x M grid (no geometry except the sphere directions)."""
+    """Topology of one capsule's mesh (no geometry except the sphere directions): the N x M grid of
+    this module, or a mesh without grid lines (warpcapsule/geodesic.py: no poles, no xi/eta
+    neighbours, meridians or rings; elements are its triangles). `family` names its MESHES entry."""
 
     N: int
     M: int
@@ -43,6 +45,9 @@ class Grid:
     meridians: np.ndarray  # (N, M + 1) node indices from north pole to south pole along azimuth j
     rings: np.ndarray  # (M - 1, N) node indices of each ring
     directions: np.ndarray  # (n_nodes, 3) unit-sphere positions of the nodes
+    family: str = "latlong"
+    subdivisions: int = 0  # geodesic: subdivisions of the icosahedron
+    neighbours: tuple = ()  # geodesic: CSR (start, nodes) of each node's neighbours, counterclockwise
 
     @property
     def n_elements(self) -> int:
@@ -288,7 +293,7 @@ def concatenate(grids: list, positions: list) -> Mesh:
         parts["ep"].append(shift(g.eta_plus))
         parts["em"].append(shift(g.eta_minus))
         parts["cap"].append(np.full(g.n_nodes, c, np.int64))
-        poles.append([on, on + g.n_nodes - 1])
+        poles.append([on, on + g.n_nodes - 1] if g.meridians.size else [-1, -1])  # no poles: no grid lines
         mer.append(g.meridians + on)
         rng.append(g.rings + on)
         offs_n.append(on + g.n_nodes)

@@ -44,12 +44,32 @@ def loops(mesh):
     with the capsule of each."""
     lists, caps = [], []
     for c in range(mesh.n_capsules):
+        if not mesh.rings[c].size:
+            continue  # no grid lines (geodesic): the umbrella measure instead
         lc = dg.capsule_loops(mesh.rings[c], mesh.meridians[c])
         lists += lc
         caps += [c] * len(lc)
     start = np.zeros(len(lists) + 1, np.int64)
     start[1:] = np.cumsum([len(v) for v in lists])
     return start, np.concatenate(lists) if lists else np.zeros(0, np.int64), np.array(caps, np.int64)
+
+
+def umbrella_tables(model):
+    """Device CSR of the neighbours of every node of a capsule without grid lines (the others empty),
+    for kernels/health.py umbrella_*; None when every capsule has grid lines."""
+    mesh = model.mesh
+    if all(g.neighbours == () for g in mesh.grids):
+        return None
+    counts, nbrs = np.zeros(mesh.n_nodes, np.int64), []
+    for c, g in enumerate(mesh.grids):
+        if g.neighbours:
+            start, nbr = g.neighbours
+            n0 = mesh.capsule_node_start[c]
+            counts[n0:n0 + g.n_nodes] = np.diff(start)
+            nbrs.append(nbr + n0)
+    start = np.concatenate([[0], np.cumsum(counts)])
+    return (model.ints(start), model.ints(np.concatenate(nbrs)), model.arrays["node_capsule"],
+            model.zeros(model.scalar, mesh.n_nodes))
 
 
 class HealthMonitor:
@@ -71,6 +91,7 @@ class HealthMonitor:
                         loop_capsule=m.ints(lc), n_node=m.zeros(T.vec3, model.n_nodes),
                         nonfinite=m.zeros(wp.int32, nc), hf=m.zeros(s, (nc, 3)), nyq=m.zeros(s, nc),
                         vol=m.zeros(s, nc))
+        self.umbrella = umbrella_tables(model)
         self.V0 = dg.volume_area(X, tris, mesh.tri_weight, mesh.capsule_tri_start)[0]
         self.last = {}
 
@@ -78,7 +99,7 @@ class HealthMonitor:
         A, m = self.arr, self.model.arrays
         hk.launch_health(self.k, x, m["tris"], m["tri_capsule"], A["S0"], A["aspect0"], m["node_tri_start"],
                          m["node_tri"], A["loop_start"], A["loop_nodes"], A["loop_capsule"], A["n_node"],
-                         A["nonfinite"], A["hf"], A["nyq"])
+                         A["nonfinite"], A["hf"], A["nyq"], self.umbrella)
         A["vol"].zero_()
         wp.launch(self.k_adv.capsule_volume, dim=m["tris"].shape[0], device=x.device,
                   inputs=[x, m["tris"], m["tri_weight"], m["tri_capsule"]], outputs=[A["vol"]])

@@ -4,6 +4,7 @@ per-capsule offsets; units a).
 
   latlong   the seed's N x M latitude-longitude grid (warpcapsule/grid.py, seed §3): quadrilaterals
             split both ways and pole triangles; poles on the vorticity (z) axis.
+  geodesic  a subdivided icosahedron (warpcapsule/geodesic.py): triangles of near-uniform size, no poles.
 
 A family maps a capsule's section (shape, profile, orientation, centre, its own resolution key) to a
 topology (`grid.Grid`) and unstressed node positions scaled to unit equivalent radius.
@@ -15,8 +16,12 @@ import math
 import os
 from pathlib import Path
 
-import numpy as np
+from types import SimpleNamespace
 
+import numpy as np
+from scipy.sparse import csr_matrix
+
+from . import geodesic
 from . import grid as gridmod
 from . import shapes
 from .errors import SceneError
@@ -109,19 +114,156 @@ def equivalent_radius_scale(g, X) -> float:
     return float((4.0 * math.pi / 3.0 / V) ** (1.0 / 3.0))
 
 
+def spheroid_spacing_factor(spec) -> float:
+    """How a shape scales the unit sphere's smallest spacing: by its smaller semi-axis for a spheroid."""
+    aspect = spec.aspect if spec.shape == "spheroid" else 1.0
+    return min(1.0, aspect ** (-2.0 / 3.0), aspect ** (1.0 / 3.0))
+
+
+class _Family:
+    """What every mesh family provides (static methods; `g` a grid.Grid, `mesh` a grid.Mesh, c a capsule):
+      build(spec) -> (Grid, unstressed positions about the origin, unit equivalent radius)
+      label(spec), mesh_size(spec)      its resolution, and a length h for Richardson ladders
+      min_spacing(spec)                 the smallest node spacing on the unit-volume shape (explicit dt)
+      trace(x, mesh, c, z0)             the trace in the plane z = z0 as a sparse interpolation matrix W
+                                        (P x n nodes, scipy CSR): its points W @ x, a nodal field W @ f
+      roughness(x, mesh, c)             grid-scale content (units a) for the sawtooth check
+      refine(g)                         one level of interpolatory refinement (for the membrane energy)
+      markers(mesh, c)                  tank-treading marker nodes near the mid-plane
+      node_count(spec)                  nodes it will have (before building: the memory check)
+      grid_lines                        whether it has xi/eta grid lines (the seed's central-difference
+                                        forces and five-point smoothing need them)
+    """
+
+    grid_lines = False
+
+
 @MESHES.register
-class LatLong:
+class LatLong(_Family):
     """The seed's N x M grid (capsule.grid = [N, M])."""
 
     name = "latlong"
+    grid_lines = True
+
+    @staticmethod
+    def node_count(spec) -> int:
+        N, M = spec.grid
+        return N * (M - 1) + 2
 
     @staticmethod
     def build(spec):
-        """(grid.Grid, unstressed positions (n, 3) about the origin, unit equivalent radius)."""
         N, M = spec.grid
         g = gridmod.build_grid(N, M)
         X = gridmod.reference_positions(g, capsule_profile(spec), capsule_frame(spec))
         return g, X * equivalent_radius_scale(g, X)
+
+    @staticmethod
+    def label(spec) -> str:
+        return f"{spec.grid[0]}x{spec.grid[1]}"
+
+    @staticmethod
+    def mesh_size(spec) -> float:
+        return 1.0 / spec.grid[0]
+
+    @staticmethod
+    def min_spacing(spec) -> float:
+        """The azimuthal spacing next to a pole, 2 pi sin(pi / M) / N, on the unit-volume shape."""
+        N, M = spec.grid
+        return 2.0 * np.pi * np.sin(np.pi / M) / N * spheroid_spacing_factor(spec)
+
+    @staticmethod
+    def trace(x, mesh, c, z0):
+        from .diagnostics import trace_crossings
+
+        nodes, w = trace_crossings(x, mesh.meridians[c], z0)
+        rows = np.repeat(np.arange(nodes.shape[0]), nodes.shape[1])
+        return csr_matrix((w.ravel(), (rows, nodes.ravel())), shape=(nodes.shape[0], x.shape[0]))
+
+    @staticmethod
+    def roughness(x, mesh, c) -> float:
+        from .diagnostics import sawtooth
+
+        return sawtooth(x, mesh.rings[c], mesh.meridians[c])
+
+    @staticmethod
+    def refine(g):
+        gf, start, idx, w, parent = gridmod.refinement(g.N, g.M)
+        c2f = np.array([gridmod.node_index(2 * g.N, 2 * g.M, 2 * i, 2 * j) for i, j in
+                        [(0, 0)] + [(i, j) for i in range(1, g.M) for j in range(g.N)] + [(g.M, 0)]])
+        return SimpleNamespace(grid=gf, start=start, idx=idx, w=w, parent=parent[gf.tri_element], coarse_to_fine=c2f)
+
+    @staticmethod
+    def markers(mesh, c):
+        g = mesh.grids[c]
+        return mesh.rings[c][(g.M // 2) - 1]  # the ring nearest the mid-plane
+
+
+@MESHES.register
+class Geodesic(_Family):
+    """The subdivided icosahedron (capsule.subdivisions = s): 10 4^s + 2 nodes (warpcapsule/geodesic.py)."""
+
+    name = "geodesic"
+
+    @staticmethod
+    def node_count(spec) -> int:
+        return 10 * 4 ** spec.subdivisions + 2
+
+    @staticmethod
+    def build(spec):
+        g = geodesic.build_grid(spec.subdivisions)
+        X = gridmod.reference_positions(g, capsule_profile(spec), capsule_frame(spec))
+        return g, X * equivalent_radius_scale(g, X)
+
+    @staticmethod
+    def label(spec) -> str:
+        return f"geodesic{spec.subdivisions}"
+
+    @staticmethod
+    def mesh_size(spec) -> float:
+        return 2.0 ** (-spec.subdivisions)
+
+    @staticmethod
+    def min_spacing(spec) -> float:
+        x, tris = geodesic.sphere(spec.subdivisions)
+        e, _ = geodesic.edges_of(tris)
+        g = geodesic.build_grid(spec.subdivisions)
+        scale = equivalent_radius_scale(g, np.array(x))
+        return float(np.linalg.norm(x[e[:, 0]] - x[e[:, 1]], axis=1).min()) * scale * spheroid_spacing_factor(spec)
+
+    @staticmethod
+    def trace(x, mesh, c, z0):
+        """Cut from the surface refined twice by the butterfly scheme (the linear interpolation of the
+        crossings is then 16 times closer to the interpolated surface), resampled at as many points
+        as a latlong grid of the same node count has meridians."""
+        g = mesh.grids[c]
+        n0, n1 = mesh.capsule_node_start[c], mesh.capsule_node_start[c + 1]
+        S, fine = geodesic.trace_refinement(g.subdivisions)
+        W = geodesic.resampled_trace(x[n0:n1], None, z0, max(8, int(np.sqrt(2 * g.n_nodes))), S, fine).tocoo()
+        return csr_matrix((W.data, (W.row, W.col + n0)), shape=(W.shape[0], x.shape[0]))
+
+    @staticmethod
+    def roughness(x, mesh, c) -> float:
+        n0, n1 = mesh.capsule_node_start[c], mesh.capsule_node_start[c + 1]
+        t0, t1 = mesh.capsule_tri_start[c], mesh.capsule_tri_start[c + 1]
+        start, nbr = mesh.grids[c].neighbours
+        return geodesic.roughness(x[n0:n1], start, nbr, mesh.triangles[t0:t1] - n0)
+
+    @staticmethod
+    def refine(g):
+        fine, parent, start, idx, w = geodesic.butterfly_refinement(g.n_nodes, g.triangles)
+        nf = int(start.shape[0] - 1)
+        gf = SimpleNamespace(triangles=fine, tri_weight=np.ones(fine.shape[0]), tri_element=np.arange(fine.shape[0]),
+                             n_nodes=nf, n_triangles=fine.shape[0], n_elements=fine.shape[0])
+        return SimpleNamespace(grid=gf, start=start, idx=idx, w=w, parent=parent, coarse_to_fine=np.arange(g.n_nodes))
+
+    @staticmethod
+    def markers(mesh, c):
+        """Nodes within half a spacing of the rest mid-plane (z = 0 on the sphere), in azimuthal order."""
+        g = mesh.grids[c]
+        d = g.directions
+        band = np.abs(d[:, 2]) < 0.6 * 2.0 ** (-g.subdivisions)  # half an edge (edges ~1.05 2^-s on the sphere)
+        nodes = np.nonzero(band)[0]
+        return nodes[np.argsort(np.arctan2(d[nodes, 1], d[nodes, 0]))] + mesh.capsule_node_start[c]
 
 
 # Host memory while building the tables of a mesh (near lists, refinement, edges: Python lists),
@@ -142,8 +284,7 @@ def available_memory() -> int:
 
 
 def node_count(spec) -> int:
-    N, M = spec.grid
-    return N * (M - 1) + 2
+    return MESHES.get(spec.mesh).node_count(spec)
 
 
 def check_size(scene, force: bool = False):

@@ -254,9 +254,12 @@ class H5Writer:
         self._static(g, "elements", mesh.elements)
         self._static(g, "capsule_node_start", mesh.capsule_node_start)
         self._static(g, "capsule_tri_start", mesh.capsule_tri_start)
+        self._static(g, "family", np.array([gr.family.encode() for gr in mesh.grids]))
         self._static(g, "grid", np.array([[gr.N, gr.M] for gr in mesh.grids]))
+        self._static(g, "subdivisions", np.array([gr.subdivisions for gr in mesh.grids]))
         for c, mer in enumerate(mesh.meridians):
-            self._static(g, f"meridians_{c}", mer)
+            if mer.size:
+                self._static(g, f"meridians_{c}", mer)
 
     # -- frames ------------------------------------------------------------------------------------
     def add_dt(self, h: float):

@@ -243,6 +243,13 @@ def from_dict(d: dict, source: str = "") -> Scene:
         adaptive = [k for k, v in stepper.INTEGRATORS.items() if v.adaptive]
         raise SceneError(f'time.dt = "auto": needs an adaptive time.integrator ({", ".join(map(repr, adaptive))}), '
                          f"not {sc['time'].integrator!r}; or give time.dt a number")
+    from .mesh import MESHES
+
+    if sc["numerics"].smoothing:
+        for i, c in enumerate(caps):
+            if not MESHES.get(c.mesh).grid_lines:
+                raise SceneError(f"numerics.smoothing = true: the five-point smoothing runs along xi-lines; "
+                                 f"{capsule_tag(i, nc)}.mesh = {c.mesh!r} has none")
     t = sc["time"]
     if t.dt != "auto" and t.t_end / t.dt > MAX_STEPS:
         raise SceneError(f"time.dt = {t.dt!r}: t_end / dt = {t.t_end / t.dt:.3g} steps; at most {MAX_STEPS:g} "

@@ -111,8 +111,10 @@ NUM = (int, float)
 
 SCHEMA: dict[str, dict[str, Key]] = {
     "capsule": {
-        "mesh": Key("latlong", str, "mesh family: the seed's N x M latitude-longitude grid (capsule.grid)",
-                    MESHES.names()),
+        "mesh": Key("latlong", str, 'mesh family: "latlong", the seed\'s N x M grid (capsule.grid), or "geodesic", '
+                    "a subdivided icosahedron without poles (capsule.subdivisions)", MESHES.names()),
+        "subdivisions": Key(3, int, "geodesic: subdivisions s of the icosahedron (10 4^s + 2 nodes: 162, 642, 2562, "
+                            "10242, 40962 for s = 2..6)", check=lambda v: None if 0 <= v <= 8 else "must be in 0..8"),
         "shape": Key("sphere", str, "unstressed shape", ("sphere", "spheroid", "table")),
         "grid": Key([16, 8], list, "[N, M]: N azimuthal, M meridional intervals (seed §3)", check=_grid),
         "aspect": Key(1.0, NUM, "spheroid: b/c of the generating ellipse (> 1 oblate, < 1 prolate)",

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from types import SimpleNamespace
+
 import numpy as np
 
 from .kernels import advect
@@ -112,19 +114,29 @@ REAL_AXIS_LIMIT = {"euler": 2.0, "rk2": 2.0, "rk3": 2.5127, "rk4": 2.7853, "rk23
 # smallest node spacing (the azimuthal spacing next to a pole, 2 pi sin(pi / M) / N); c_rho, a property
 # of each membrane-force scheme (components/forces.py),
 # measured with `warpcapsule stability` on 8x4, 16x8, 24x12 (0.27, 0.36, 0.38 for the energy forces;
-# 0.14, 0.16, 0.18 for the seed's); the grid-scale elastic modes set it: force ~ Eh per unit
+# 0.14, 0.16, 0.18 for the seed's; geodesic s = 1, 2, 3: 0.45, 0.54, 0.58 with h_min its shortest
+# edge); the grid-scale elastic modes set it: force ~ Eh per unit
 # displacement, mobility ~ 1 / (mu h), so rho ~ Eh / (mu h_min).
 
 
 def min_spacing(N: int, M: int, aspect: float = 1.0) -> float:
     """Smallest node spacing of the N x M grid on a unit-volume sphere (spheroids: scaled by the
-    smaller semi-axis)."""
-    return 2.0 * np.pi * np.sin(np.pi / M) / N * min(1.0, aspect ** (-2.0 / 3.0), aspect ** (1.0 / 3.0))
+    smaller semi-axis); other meshes: their family's min_spacing (mesh.py)."""
+    from .mesh import LatLong
+
+    return LatLong.min_spacing(SimpleNamespace(grid=(N, M), aspect=aspect, shape="spheroid"))
 
 
 def explicit_dt_limit(N: int, M: int, G: float, forces: str = "energy", integrator: str = "rk2",
                       aspect: float = 1.0, law: str = "seed", C: float = 1.0) -> float:
-    """Estimate of the largest stable k dt of an explicit integrator: r / rho (see c_rho above).
+    """dt_limit of an N x M latlong grid."""
+    return dt_limit(min_spacing(N, M, aspect), G, forces, integrator, law, C, "latlong")
+
+
+def dt_limit(h_min: float, G: float, forces: str = "energy", integrator: str = "rk2", law: str = "seed",
+             C: float = 1.0, mesh: str = "latlong") -> float:
+    """Estimate of the largest stable k dt of an explicit integrator: r / rho (see c_rho above),
+    for a mesh whose smallest node spacing is h_min.
 
     The grid-scale modes see the sum of the area and shear moduli, Ks + Gs = alpha2 + 2 alpha3
     (4 Eh / 3 for the seed's and the neo-Hookean law; (2 Eh / 3)(1 + C/B) for Skalak's), so rho is
@@ -137,15 +149,14 @@ def explicit_dt_limit(N: int, M: int, G: float, forces: str = "energy", integrat
     stiffness = (a2 + 2.0 * a3) * G / (4.0 / 3.0)
     from .components import FORCES
 
-    rho = FORCES.get(forces).c_rho * stiffness / (G * min_spacing(N, M, aspect))
+    rho = FORCES.get(forces).c_rho[mesh] * stiffness / (G * h_min)
     return REAL_AXIS_LIMIT[integrator] / rho
 
 
 def scene_dt_limit(scene) -> float:
-    """explicit_dt_limit for a scene (the smallest over its capsules)."""
+    """dt_limit for a scene (the smallest over its capsules, each by its mesh family's spacing)."""
+    from .mesh import MESHES
+
     m = scene.membrane
-    out = []
-    for c in scene.capsules:
-        aspect = c.aspect if c.shape == "spheroid" else 1.0
-        out.append(explicit_dt_limit(c.grid[0], c.grid[1], m.G, m.forces, scene.time.integrator, aspect, m.law, m.C))
-    return min(out)
+    return min(dt_limit(MESHES.get(c.mesh).min_spacing(c), m.G, m.forces, scene.time.integrator, m.law, m.C, c.mesh)
+               for c in scene.capsules)

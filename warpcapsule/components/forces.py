@@ -58,13 +58,17 @@ def triangle_reference(X, tris, weight):
 
 
 def refined_membrane(mesh):
-    """Tables of the refined membrane grid of every capsule (grid.refinement): fine triangles and
-    weights, the map x_fine = S x (CSR S_*) and its transpose (ST_*), fine node -> triangles, the fine
-    reference (triangle_reference) and the fine node of every coarse node."""
+    """Tables of the refined membrane of every capsule (its mesh family's `refine`: the four-point rule
+    on the latlong grid, the butterfly scheme on the geodesic mesh): fine triangles and weights, the
+    map x_fine = S x (CSR S_*) and its transpose (ST_*), fine node -> triangles, the fine reference
+    (triangle_reference) and the fine node of every coarse node."""
+    from ..mesh import MESHES
+
     tris, w, cap, starts, idxs, ws, c2f, Xf = [], [], [], [np.zeros(1, np.int64)], [], [], [], []
     fine_off, nnz = 0, 0
     for c, g in enumerate(mesh.grids):
-        gf, st, idx, wt, parent = gridmod.refinement(g.N, g.M)
+        r = MESHES.get(g.family).refine(g)
+        gf, st, idx, wt, parent = r.grid, r.start, r.idx, r.w, r.parent  # parent: coarse element of each fine triangle
         on = mesh.capsule_node_start[c]
         Xc = mesh.X[on:on + g.n_nodes]
         Xf_c = np.zeros((gf.n_nodes, 3))
@@ -72,22 +76,22 @@ def refined_membrane(mesh):
         # weight the fine triangles so that each coarse element keeps its own reference area: the
         # refinement then redistributes strain within an element but the area measure (and so the
         # force of an isotropic tension) stays that of the coarse triangles the single layer uses
-        af = gf.tri_weight * 0.5 * np.linalg.norm(np.cross(Xf_c[gf.triangles[:, 1]] - Xf_c[gf.triangles[:, 0]],
-                                                           Xf_c[gf.triangles[:, 2]] - Xf_c[gf.triangles[:, 0]]), axis=1)
+        ft = gf.triangles
+        af = gf.tri_weight * 0.5 * np.linalg.norm(np.cross(Xf_c[ft[:, 1]] - Xf_c[ft[:, 0]], Xf_c[ft[:, 2]] - Xf_c[ft[:, 0]]),
+                                                  axis=1)
         ac = g.tri_weight * 0.5 * np.linalg.norm(np.cross(Xc[g.triangles[:, 1]] - Xc[g.triangles[:, 0]],
                                                           Xc[g.triangles[:, 2]] - Xc[g.triangles[:, 0]]), axis=1)
         area_c = np.bincount(g.tri_element, ac, g.n_elements)
-        area_f = np.bincount(parent[gf.tri_element], af, g.n_elements)
-        tris.append(gf.triangles + fine_off)
-        w.append(gf.tri_weight * (area_c / area_f)[parent[gf.tri_element]])
-        cap.append(np.full(gf.n_triangles, c, np.int64))
+        area_f = np.bincount(parent, af, g.n_elements)
+        tris.append(ft + fine_off)
+        w.append(gf.tri_weight * (area_c / area_f)[parent])
+        cap.append(np.full(ft.shape[0], c, np.int64))
         starts.append(st[1:] + nnz)
         nnz += int(st[-1])
         idxs.append(idx + on)
         ws.append(wt)
         Xf.append(Xf_c)
-        c2f.append(np.array([gridmod.node_index(2 * g.N, 2 * g.M, 2 * i, 2 * j) for i, j in
-                             [(0, 0)] + [(i, j) for i in range(1, g.M) for j in range(g.N)] + [(g.M, 0)]]) + fine_off)
+        c2f.append(r.coarse_to_fine + fine_off)
         fine_off += gf.n_nodes
     tris, w, Xf = np.concatenate(tris), np.concatenate(w), np.concatenate(Xf)
     start, idx, wt = np.concatenate(starts), np.concatenate(idxs), np.concatenate(ws)
@@ -165,13 +169,18 @@ class SeedForces(_Sources):
     name = "seed"
     near_field = "seed"
     volume_constraint = False  # numerics.volume_correction = "auto": the paper has none
-    c_rho = 0.18  # spectral radius constant of the explicit step limit (stepper.explicit_dt_limit)
+    c_rho = {"latlong": 0.18}  # spectral radius constant of the explicit step limit per mesh (stepper.dt_limit)
 
     @staticmethod
     def check_scene(capsules, sections):
         """Error text if this scheme cannot run the scene (before any work), else None."""
+        from ..mesh import MESHES
+
         if len(capsules) > 1:
             return 'membrane.forces = "seed": one capsule only; use "energy" for several'
+        if not MESHES.get(capsules[0].mesh).grid_lines:
+            return (f'membrane.forces = "seed": needs the grid lines of capsule.mesh = "latlong" (central differences), '
+                    f'not {capsules[0].mesh!r}; use "energy"')
         return None
     passes = SeedTensions.passes + ("element_tractions_seed", "triangle_sources_seed")
 
@@ -228,7 +237,8 @@ class EnergyForces(_Sources):
     name = "energy"
     near_field = "self"
     volume_constraint = True
-    c_rho = 0.40
+    # measured max |sigma G| h_min: latlong 0.27, 0.36, 0.38 (8x4, 16x8, 24x12); geodesic 0.45, 0.54, 0.58 (s = 1, 2, 3)
+    c_rho = {"latlong": 0.40, "geodesic": 0.60}
 
     @staticmethod
     def check_scene(capsules, sections):
