@@ -204,6 +204,40 @@ def build(scalar):
         stretch_out[t] = st
 
     @wp.kernel(module="unique")
+    def triangle_min_tension(
+        x: wp.array(dtype=vec3),
+        tris: wp.array2d(dtype=int),
+        tri_ref: wp.array(dtype=vec4),
+        tri_det0: wp.array(dtype=scalar),
+        tri_capsule: wp.array(dtype=int),
+        cap_law: wp.array(dtype=int),
+        cap_p: wp.array(dtype=vec4),
+        t_min: wp.array(dtype=scalar),
+        area: wp.array(dtype=scalar),
+    ):
+        """The smaller principal tension (2.10) of each triangle, (dW/dA1 + dW/dA2 l^2) / (l1 l2) at the
+        smaller stretch (at the larger one if dW/dA2 < 0), and its weighted current area."""
+        t = wp.tid()
+        xa = x[tris[t, 0]]
+        e1 = x[tris[t, 1]] - xa
+        e2 = x[tris[t, 2]] - xa
+        r = tri_ref[t]
+        g11 = wp.dot(e1, e1)
+        g12 = wp.dot(e1, e2)
+        g22 = wp.dot(e2, e2)
+        detg = g11 * g22 - g12 * g12
+        J2 = detg / tri_det0[t]
+        trC = r[0] * g11 + two * r[1] * g12 + r[2] * g22
+        c = tri_capsule[t]
+        dW = law_dW(cap_law[c], cap_p[c], half * wp.log(J2), half * (trC - two))
+        disc = wp.sqrt(wp.max(trC * trC - scalar(4.0) * J2, zero))
+        J = wp.sqrt(J2)
+        ta = (dW[0] + dW[1] * half * (trC + disc)) / J
+        tb = (dW[0] + dW[1] * half * (trC - disc)) / J
+        t_min[t] = wp.min(ta, tb)
+        area[t] = r[3] * J  # w S0 (l1 l2)
+
+    @wp.kernel(module="unique")
     def sparse_apply(
         v: wp.array(dtype=vec3),
         start: wp.array(dtype=int),
@@ -225,6 +259,7 @@ def build(scalar):
         triangle_forces=triangle_forces,
         gather_node_forces=gather_node_forces,
         triangle_tensions=triangle_tensions,
+        triangle_min_tension=triangle_min_tension,
         tension_from_L2=tension_from_L2,
     )
 
@@ -256,6 +291,11 @@ def launch_gather_node_forces(k, tri_force, node_tri_start, node_tri, F):
 def launch_triangle_tensions(k, x, tris, tri_ref, tri_capsule, cap_law, cap_p, T, n, stretch):
     wp.launch(k.triangle_tensions, dim=tris.shape[0], device=x.device,
               inputs=[x, tris, tri_ref, tri_capsule, cap_law, cap_p], outputs=[T, n, stretch])
+
+
+def launch_triangle_min_tension(k, x, tris, tri_ref, tri_det0, tri_capsule, cap_law, cap_p, t_min, area):
+    wp.launch(k.triangle_min_tension, dim=tris.shape[0], device=x.device,
+              inputs=[x, tris, tri_ref, tri_det0, tri_capsule, cap_law, cap_p], outputs=[t_min, area])
 
 
 def launch_sparse_apply(k, v, start, idx, w, out):

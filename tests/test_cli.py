@@ -49,6 +49,7 @@ def test_every_bundled_scene_runs(name, tmp_path):
 
 def test_stopped_run_exits_3_with_advice(capsys):
     rc = cli.main(["run", "--set", "membrane.G=0.0025", "--set", "time.integrator=rk2", "--set", "time.dt=0.004",
+                   "--set", "time.check_dt=false",
                    "--set", "time.t_end=0.2", "-q"])
     assert rc == 3
     err = capsys.readouterr().err

@@ -92,7 +92,7 @@ def test_explicit_limit_estimate(tmp_path, factor, ok):
     """Fixed RK2 steps at factor x the estimated limit (16x8, G = 0.0025): stable below, folds above;
     a stopped run keeps its frames and says why in the file."""
     lim = stepper.explicit_dt_limit(16, 8, 0.0025, "energy", "rk2")
-    m = make_model(**{"capsule.grid": [16, 8], "membrane.G": 0.0025, "time.integrator": "rk2",
+    m = make_model(**{"capsule.grid": [16, 8], "membrane.G": 0.0025, "time.integrator": "rk2", "time.check_dt": False,
                       "time.dt": factor * lim, "time.t_end": 150 * factor * lim, "output.every": 5})
     p = tmp_path / "run.h5"
     r = simulation.Simulation(m, path=p).run()

@@ -129,7 +129,7 @@ def test_resume_on_cuda_agrees(tmp_path):
 def test_stopped_run_resumes_from_its_last_frame(tmp_path):
     """A run stopped by a health check resumes from its last good frame (and, unchanged, stops again
     at the same step for the same reason)."""
-    keys = {"capsule.grid": [16, 8], "membrane.G": 0.0025, "time.integrator": "rk2", "time.dt": 0.004,
+    keys = {"capsule.grid": [16, 8], "membrane.G": 0.0025, "time.integrator": "rk2", "time.dt": 0.004, "time.check_dt": False,
             "time.t_end": 0.2, "output.every": 5}
     p = tmp_path / "s.h5"
     r1 = simulation.Simulation(make_model(**keys), path=p).run()

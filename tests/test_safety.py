@@ -151,6 +151,7 @@ def test_checks_run_at_every_frame_and_the_last_step(capsys):
     """checks.every = 100 no longer lets a folding run finish: a check runs at every frame (and at the
     last step) whatever checks.every says."""
     rc = cli.main(["run", "--set", "membrane.G=0.0025", "--set", "time.integrator=rk2", "--set", "time.dt=0.004",
+                   "--set", "time.check_dt=false",
                    "--set", "time.t_end=0.2", "--set", "checks.every=100", "-q"])
     assert rc == 3 and "folded" in capsys.readouterr().err
 
@@ -212,7 +213,8 @@ def test_scene_files_that_are_no_text(tmp_path, capsys):
 
 def test_a_mesh_too_large_for_the_host_is_refused_unless_forced(capsys, monkeypatch):
     monkeypatch.setattr(mesh, "available_memory", lambda: 2 << 30)
-    refused(["check", "--set", "capsule.grid=[512, 256]"], capsys, "capsule.grid", "GB", "--force")
+    refused(["check", "--set", "capsule.grid=[512, 256]", "--set", "time.check_dt=false"], capsys, "capsule.grid", "GB",
+            "--force")
     with pytest.raises(Exception):  # refused by the same check inside Model.from_scene
         make_model(**{"capsule.grid": [512, 256]})
 
@@ -292,3 +294,12 @@ def test_runs_survive_sigkill_and_sigint_at_random_steps(tmp_path, seed):
             # dt goes out with each frame; an interrupted run also writes its steps after the last frame
             assert dt_steps == (int(f["checkpoint/step"][n - 1]) if sig == "SIGKILL" else step)
         assert simulation.Simulation.resume(p).run().ok
+
+
+def test_a_fixed_step_above_the_explicit_estimate_is_refused(capsys):
+    """The bundled default scene (fixed dt = 0.01) on 128x64 folded within 8 steps without warning;
+    now it is refused before any work, naming the estimate (time.check_dt = false runs it anyway)."""
+    err = refused(["check", "--set", "capsule.grid=[128, 64]"], capsys, "time.dt = 0.01", "explicit stability estimate",
+                  "0.000602", "check_dt")
+    assert "128x64" in err
+    assert cli.main(["check", "--set", "capsule.grid=[128, 64]", "--set", "time.check_dt=false"]) == 0

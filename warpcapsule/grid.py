@@ -48,6 +48,7 @@ class Grid:
     family: str = "latlong"
     subdivisions: int = 0  # geodesic: subdivisions of the icosahedron
     neighbours: tuple = ()  # geodesic: CSR (start, nodes) of each node's neighbours, counterclockwise
+    pole_axis: str = "z"  # latlong: the axis through its poles (capsule.grid_axis)
 
     @property
     def n_elements(self) -> int:

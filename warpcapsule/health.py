@@ -28,6 +28,7 @@ import warp as wp
 from . import diagnostics as dg
 from .kernels import advect
 from .kernels import health as hk
+from .kernels import membrane as mk
 from .reference import triangle_areas
 
 
@@ -141,6 +142,59 @@ class HealthMonitor:
             raise StopRun(f"volume drifted by {100 * dv[i]:.3g} % (limit {100 * cfg.volume:g} %){cap(i)}",
                           'use membrane.forces = "energy" (volume constraint) or a finer grid', "volume")
         return h
+
+
+class Compression:
+    """The wrinkling indicator of membranes with forces from a discrete energy (components/forces.py
+    EnergyForces): per capsule the smallest principal tension T_min (units mu k a) and the fraction of
+    the membrane's area whose smaller principal tension is negative (compressed_area). A membrane
+    without bending stiffness has no resistance to compression: where it is compressed it buckles at
+    the shortest wavelength the grid allows, so a stop for folding, lost resolution or a sawtooth that
+    follows compression is physical (wrinkling, Lac et al. 2004), not a numerical failure."""
+
+    def __init__(self, sim):
+        m = self.model = sim.model
+        self.forces = sim.velocity.forces
+        e = self.energy = self.forces.energy
+        self.k = mk.build(m.scalar)
+        nt = e.tris.shape[0]
+        self.t_min = m.zeros(m.scalar, nt)
+        self.area = m.zeros(m.scalar, nt)
+        self.cap = e.tri_capsule_host
+
+    def measure(self, x, evaluated: bool = False) -> dict:
+        """At positions x (device): {"T_min": (nc,), "compressed_area": (nc,)}. evaluated: the forces
+        were just evaluated at x (a frame), so their refined nodes are x's."""
+        e, A = self.energy, self.model.arrays
+        xe = self.forces.positions(x)
+        if xe is not x and not evaluated:
+            self.forces.loads(x)  # the refined nodes of these positions
+        mk.launch_triangle_min_tension(self.k, xe, e.tris, e.tri_ref, e.tri_det0, e.tri_capsule, A["cap_law"],
+                                       A["cap_p"], self.t_min, self.area)
+        tm, S = self.t_min.numpy().astype(np.float64), self.area.numpy().astype(np.float64)
+        nc = self.model.n_capsules
+        comp = np.bincount(self.cap, S * (tm < 0), nc) / np.bincount(self.cap, S, nc)
+        tmin = np.full(nc, np.inf)
+        np.minimum.at(tmin, self.cap, tm)
+        return {"T_min": tmin, "compressed_area": comp}
+
+    @staticmethod
+    def explain(stop: "StopRun", last: dict, threshold: float = 0.01) -> "StopRun":
+        """The stop with its cause named when the last frame before it was compressed (more than
+        `threshold` of some capsule's area under a negative principal tension)."""
+        if stop.condition not in ("fold", "resolution", "sawtooth") or not last or "compressed_area" not in last:
+            return stop
+        c = int(np.argmax(last["compressed_area"]))
+        if last["compressed_area"][c] <= threshold:
+            return stop
+        reason = (f"{stop.reason}; preceded by compression: at the last frame {100 * last['compressed_area'][c]:.0f} % "
+                  f"of the membrane{'' if len(last['compressed_area']) == 1 else f' of capsule {c}'} carried a negative "
+                  f"principal tension (smallest {last['T_min'][c]:.3g} mu k a)")
+        advice = ((stop.advice + "; or: ") if stop.advice else "") + (
+            "a membrane without bending stiffness buckles under compression at the grid scale (wrinkling, "
+            "physical: Lac et al. 2004; a finer grid stops sooner), which bending stiffness or prestress "
+            "(membrane.prestress) resist")
+        return StopRun(reason, advice, stop.condition)
 
 
 def steady_state(t, D, theta, window: float, tol: float, tol_theta: float = 0.02) -> str:

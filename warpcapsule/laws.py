@@ -31,10 +31,21 @@ class Law:
         """The kernels' vec4 of parameters (tension unit mu k a)."""
         return tuple(float(v) for v in self.definition.params(G, C))
 
-    def alphas(self, G: float, C: float = 1.0) -> tuple:
-        """(alpha1, alpha2, alpha3) of (2.11) in units of mu k a: 0, Ks - Gs, Gs."""
+    def alphas(self, G: float, C: float = 1.0, prestress: float = 0.0) -> tuple:
+        """(alpha1, alpha2, alpha3) of (2.11) in units of mu k a, the expansion about the capsule's
+        initial state: unprestressed 0, Ks - Gs, Gs. Prestressed by alpha (stretch l0 = 1 + alpha),
+        (2.11) gives principal tensions T_i = alpha1 + alpha2 (e1 + e2) + 2 alpha3 e_i for small
+        strains e_i about it, so alpha1 = T(l0, l0), the isotropic prestress, and alpha2, alpha3 the
+        tangent moduli there (central differences of the law's own tensions, step 1e-5)."""
         Gs, Ks = self.definition.moduli(G, C)
-        return (0.0, Ks - Gs, Gs)
+        if prestress == 0.0:
+            return (0.0, Ks - Gs, Gs)
+        p, l0, h = self.params(G, C), 1.0 + prestress, 1e-5
+        T = lambda e1, e2: self.principal_tensions(p, l0 * (1 + e1), l0 * (1 + e2))  # noqa: E731
+        a1 = float(T(0.0, 0.0)[0])
+        d11 = float((T(h, 0.0)[0] - T(-h, 0.0)[0]) / (2 * h))  # alpha2 + 2 alpha3
+        d12 = float((T(0.0, h)[0] - T(0.0, -h)[0]) / (2 * h))  # alpha2
+        return (a1, d12, 0.5 * (d11 - d12))
 
     def _values(self, p, A1, A2):
         A1 = np.atleast_1d(np.asarray(A1, dtype=np.float64))

@@ -50,6 +50,9 @@ DATASETS = {
                                         "normals (< 0: folded)", _FC),
     ("diagnostics", "aspect_growth"): ("1", "largest growth of a triangle's aspect ratio", _FC),
     ("diagnostics", "T_max"): ("mu k a", "largest principal tension", _FC),
+    ("diagnostics", "T_min"): ("mu k a", "smallest principal tension of the energy's triangles (< 0: compressed)", _FC),
+    ("diagnostics", "compressed_area"): ("1", "wrinkling indicator: fraction of the membrane area with a negative "
+                                         "principal tension", _FC),
     ("diagnostics", "thickness_min"): ("h", "smallest reduced thickness h'/h = 1/(l1 l2)", _FC),
     ("diagnostics", "Sxy"): ("Sigma^S", "Sigma_xy of the trace-free particle stress (2.15) / Sigma^S_xy", _FC),
     ("diagnostics", "N1"): ("Sigma^S", "(Sigma_xx - Sigma_yy) / Sigma^S_xy", _FC),

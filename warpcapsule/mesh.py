@@ -12,6 +12,8 @@ topology (`grid.Grid`) and unstressed node positions scaled to unit equivalent r
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 import os
 from pathlib import Path
@@ -128,7 +130,7 @@ class _Family:
       trace(x, mesh, c, z0)             the trace in the plane z = z0 as a sparse interpolation matrix W
                                         (P x n nodes, scipy CSR): its points W @ x, a nodal field W @ f
       roughness(x, mesh, c)             grid-scale content (units a) for the sawtooth check
-      refine(g)                         one level of interpolatory refinement (for the membrane energy)
+      refine(g)                         the refined membrane the energy is summed over (numerics.membrane_refine)
       markers(mesh, c)                  tank-treading marker nodes near the mid-plane
       node_count(spec)                  nodes it will have (before building: the memory check)
       grid_lines                        whether it has xi/eta grid lines (the seed's central-difference
@@ -150,10 +152,16 @@ class LatLong(_Family):
         N, M = spec.grid
         return N * (M - 1) + 2
 
+    # cyclic permutations taking the grid's z axis to x or y (right-handed: orientation kept)
+    AXES = {"z": np.eye(3), "x": np.array([[0.0, 0, 1], [1, 0, 0], [0, 1, 0]]),
+            "y": np.array([[0.0, 1, 0], [0, 0, 1], [1, 0, 0]])}
+
     @staticmethod
     def build(spec):
         N, M = spec.grid
         g = gridmod.build_grid(N, M)
+        if spec.grid_axis != "z":
+            g = dataclasses.replace(g, directions=g.directions @ LatLong.AXES[spec.grid_axis].T, pole_axis=spec.grid_axis)
         X = gridmod.reference_positions(g, capsule_profile(spec), capsule_frame(spec))
         return g, X * equivalent_radius_scale(g, X)
 
@@ -173,6 +181,15 @@ class LatLong(_Family):
 
     @staticmethod
     def trace(x, mesh, c, z0):
+        """Poles on z: along every meridian, the crossing by a cubic through four nodes. Poles in the
+        plane (grid_axis x or y; the meridians no longer cross it): the plane cut of the surface refined
+        once by the four-point rule, resampled at N points."""
+        g = mesh.grids[c]
+        if g.pole_axis != "z":
+            n0, n1 = mesh.capsule_node_start[c], mesh.capsule_node_start[c + 1]
+            S, fine = _latlong_trace_refinement(g.N, g.M)
+            W = geodesic.resampled_trace(x[n0:n1], None, z0, g.N, S, fine).tocoo()
+            return csr_matrix((W.data, (W.row, W.col + n0)), shape=(W.shape[0], x.shape[0]))
         from .diagnostics import trace_crossings
 
         nodes, w = trace_crossings(x, mesh.meridians[c], z0)
@@ -195,6 +212,8 @@ class LatLong(_Family):
     @staticmethod
     def markers(mesh, c):
         g = mesh.grids[c]
+        if g.pole_axis != "z":
+            return _band_markers(mesh, c, 0.6 * np.pi / g.M)
         return mesh.rings[c][(g.M // 2) - 1]  # the ring nearest the mid-plane
 
 
@@ -250,20 +269,35 @@ class Geodesic(_Family):
 
     @staticmethod
     def refine(g):
-        fine, parent, start, idx, w = geodesic.butterfly_refinement(g.n_nodes, g.triangles)
-        nf = int(start.shape[0] - 1)
-        gf = SimpleNamespace(triangles=fine, tri_weight=np.ones(fine.shape[0]), tri_element=np.arange(fine.shape[0]),
-                             n_nodes=nf, n_triangles=fine.shape[0], n_elements=fine.shape[0])
-        return SimpleNamespace(grid=gf, start=start, idx=idx, w=w, parent=parent, coarse_to_fine=np.arange(g.n_nodes))
+        """The identity: the membrane energy is summed over the mesh's own triangles. (The butterfly
+        refinement degrades the load near the 12 valence-5 vertices: under a uniform inflation the
+        error of Delta f there is 41 % against 14 % unrefined, and in their neighbourhood it grows with
+        s, 10, 18, 35 % at s = 2, 3, 4, where unrefined it falls as 1.8, 0.8, 0.4 %.)"""
+        n = g.n_nodes
+        gf = SimpleNamespace(triangles=g.triangles, tri_weight=g.tri_weight, tri_element=g.tri_element, n_nodes=n,
+                             n_triangles=g.n_triangles, n_elements=g.n_elements)
+        return SimpleNamespace(grid=gf, start=np.arange(n + 1), idx=np.arange(n), w=np.ones(n), parent=g.tri_element,
+                               coarse_to_fine=np.arange(n))
 
     @staticmethod
     def markers(mesh, c):
-        """Nodes within half a spacing of the rest mid-plane (z = 0 on the sphere), in azimuthal order."""
         g = mesh.grids[c]
-        d = g.directions
-        band = np.abs(d[:, 2]) < 0.6 * 2.0 ** (-g.subdivisions)  # half an edge (edges ~1.05 2^-s on the sphere)
-        nodes = np.nonzero(band)[0]
-        return nodes[np.argsort(np.arctan2(d[nodes, 1], d[nodes, 0]))] + mesh.capsule_node_start[c]
+        return _band_markers(mesh, c, 0.6 * 2.0 ** (-g.subdivisions))  # half an edge (edges ~1.05 2^-s)
+
+
+def _band_markers(mesh, c, half_width: float):
+    """Nodes within half_width of the rest mid-plane (z = 0 on the unit sphere), in azimuthal order."""
+    d = mesh.grids[c].directions
+    nodes = np.nonzero(np.abs(d[:, 2]) < half_width)[0]
+    return nodes[np.argsort(np.arctan2(d[nodes, 1], d[nodes, 0]))] + mesh.capsule_node_start[c]
+
+
+@functools.cache
+def _latlong_trace_refinement(N: int, M: int):
+    """(S, fine cells) of one four-point refinement of the N x M grid (scipy CSR)."""
+    gf, start, idx, w, _ = gridmod.refinement(N, M)
+    S = csr_matrix((w, idx, start), shape=(gf.n_nodes, gridmod.build_grid(N, M).n_nodes))
+    return S, gf.triangles[gf.tri_split != 1]
 
 
 # Host memory while building the tables of a mesh (near lists, refinement, edges: Python lists),

@@ -86,7 +86,7 @@ class Model:
     """Static tables of a run. Shared device arrays (`arrays`; n nodes, nt triangles, ne elements,
     ns edges, nc capsules; int32 unless said):
 
-      X (n,) vec3                     unstressed node positions, units a
+      X (n,) vec3                     initial node positions, units a (unstressed unless membrane.prestress)
       tris (nt, 3)                    quadrature triangles (both splits of every quadrilateral)
       tri_weight (nt,) scalar         their weights (1/2 in a quadrilateral, 1 at a pole)
       tri_element, tri_capsule, tri_pole_corner (nt,)   owning element, capsule, pole corner (or -1)
@@ -125,8 +125,18 @@ class Model:
 
     @property
     def X(self) -> np.ndarray:
-        """Unstressed node positions (host, float64, (n, 3))."""
+        """Initial node positions (host, float64, (n, 3)): the scene's capsules, unit equivalent radius."""
         return self.mesh.X
+
+    @property
+    def rest_scale(self) -> float:
+        """The unstressed shape is the initial one scaled by this, 1 / (1 + membrane.prestress)."""
+        return 1.0 / (1.0 + self.scene.membrane.prestress)
+
+    @property
+    def X_rest(self) -> np.ndarray:
+        """Unstressed node positions (host): X * rest_scale (the membrane's reference metric)."""
+        return self.mesh.X * self.rest_scale
 
     # -- uploads (device arrays are made here, once) ------------------------------------------------
     def ints(self, a) -> wp.array:

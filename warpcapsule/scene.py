@@ -259,7 +259,15 @@ def from_dict(d: dict, source: str = "") -> Scene:
     err = FORCES.get(sc["membrane"].forces).check_scene(caps, sc)
     if err:
         raise SceneError(err)
-    return Scene(capsules=caps, source=source, **sc)
+    scene = Scene(capsules=caps, source=source, **sc)
+    if t.dt != "auto" and t.check_dt:
+        lim = stepper.scene_dt_limit(scene)
+        if t.dt > lim:
+            mesh = ", ".join(f"{MESHES.get(c.mesh).label(c)}" for c in caps)
+            raise SceneError(f"time.dt = {t.dt!r}: above the explicit stability estimate {lim:.3g} of this scene "
+                             f"({mesh}, G = {sc['membrane'].G:g}, {sc['membrane'].law}, {t.integrator}; steps above it "
+                             f'grow grid-scale modes); use time.dt <= {lim:.3g}, dt = "auto", or time.check_dt = false')
+    return scene
 
 
 def _parse_value(text: str):

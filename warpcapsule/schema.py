@@ -117,6 +117,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
                             "10242, 40962 for s = 2..6)", check=lambda v: None if 0 <= v <= 8 else "must be in 0..8"),
         "shape": Key("sphere", str, "unstressed shape", ("sphere", "spheroid", "table")),
         "grid": Key([16, 8], list, "[N, M]: N azimuthal, M meridional intervals (seed §3)", check=_grid),
+        "grid_axis": Key("z", str, "latlong: the axis through the grid's poles, z (the vorticity axis, the seed's) or "
+                         "x or y (in the shear plane)", ("z", "x", "y")),
         "aspect": Key(1.0, NUM, "spheroid: b/c of the generating ellipse (> 1 oblate, < 1 prolate)",
                       check=_between(0.05, 20.0, " (no practical grid resolves a flatter or longer spheroid)")),
         "theta0": Key(0.0, NUM, "initial inclination of the major axis of the xy-trace to x (radians)"),
@@ -129,6 +131,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "law": Key("seed", str, "strain-energy function", tuple(laws.LAWS)),
         "G": Key(0.05, NUM, "dimensionless shear rate mu k a / (E h)", check=_positive),
         "C": Key(1.0, NUM, "skalak: area-dilation constant C/B", check=_positive),
+        "prestress": Key(0.0, NUM, "isotropic prestress alpha: the unstressed shape is the capsule scaled by "
+                         "1/(1 + alpha), the run starts inflated to the scene's size (a = its equivalent radius; "
+                         "Lac & Barthes-Biesel 2005)", check=lambda v: None if 0 <= v <= 1 else "must be in [0, 1]"),
         "forces": Key("energy", str, 'membrane-force discretisation: "energy" (stable, default) or "seed" (the paper\'s)',
                       FORCES.names()),
     },
@@ -147,6 +152,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "tol": Key(1e-5, NUM, 'dt = "auto": largest local error of a step in node position (units of a)',
                    check=lambda v: None if 0 < v <= 0.1 else "must be in (0, 0.1]"),
         "dt_max": Key(0.05, NUM, 'dt = "auto": largest step', check=_positive),
+        "check_dt": Key(True, bool, "refuse a fixed time.dt above the explicit stability estimate of the scene's mesh "
+                        "(stepper.dt_limit) before any work; false: run it anyway (to study the instability)"),
     },
     "numerics": {
         "near_rings": Key(2, int, "element rings around a target that get the refined rule (energy forces)",

@@ -107,6 +107,7 @@ class Simulation:
         self.frame_callbacks, self.frame_checks = list(frame_callbacks), list(frame_checks)
         self.analyses = an.analyses_for(self)
         self.monitor = health.HealthMonitor(model) if checks is None else None
+        self.compression = health.Compression(self) if hasattr(self.velocity.forces, "energy") else None
         self._checked_step = -1
         self.dt_history = []
         # fixed steps on a GPU replay a captured CUDA graph (one per step size; the flow is a device parameter)
@@ -141,6 +142,8 @@ class Simulation:
             h = self.monitor.last if self._checked_step == st.step else self.monitor.measure(st.x)
             d.update({"min_area_ratio": h["min_area"], "min_normal_cos": h["min_cos"],
                       "aspect_growth": h["aspect_growth"]})
+        if self.compression is not None:
+            d.update(self.compression.measure(st.x, evaluated=True))
         for k in self.history:
             self.history[k].append(st.t if k == "t" else d[k].copy())
         arrays = {"x": x} if self.scene.output.frames else {}
@@ -172,7 +175,10 @@ class Simulation:
         """Health checks: every checks.every steps, and whenever `forced` (a frame, the last step)."""
         st = self.state
         if self.monitor is not None and (forced or st.step % self.scene.checks.every == 0):
-            self.monitor.check(self, st.x)
+            try:
+                self.monitor.check(self, st.x)
+            except StopRun as e:
+                raise health.Compression.explain(e, self.last_frame) from None
             self._checked_step = st.step
         if self.checks:
             xh = st.x.numpy()

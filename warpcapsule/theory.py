@@ -19,8 +19,8 @@ from scipy.integrate import solve_ivp
 from . import laws
 
 
-def _coefficients(G: float, law: str = "seed", C: float = 1.0, lam: float = 1.0):
-    a1, a2, a3 = laws.get(law).alphas(G, C)  # in units mu k a
+def _coefficients(G: float, law: str = "seed", C: float = 1.0, lam: float = 1.0, prestress: float = 0.0):
+    a1, a2, a3 = laws.get(law).alphas(G, C, prestress)  # in units mu k a, about the initial (inflated) sphere
     # d/dt [K, I] = A [K, I] + b * rate   (J = I + K)
     # L = cLK K + cLI I,  M = cMK K + cMI I
     cLK = 4 * (a2 + a3) - (6 * a2 + 10 * a3)
@@ -35,10 +35,12 @@ def _coefficients(G: float, law: str = "seed", C: float = 1.0, lam: float = 1.0)
     return A, b
 
 
-def linear_theory(t, G: float, law: str = "seed", C: float = 1.0, lam: float = 1.0, rate=None, y0=(0.0, 0.0)):
-    """K(t), I(t) and D_xy = J(t) = K + I at times t (units 1/k). `rate(t)` is k(t)/k (default 1)."""
+def linear_theory(t, G: float, law: str = "seed", C: float = 1.0, lam: float = 1.0, rate=None, y0=(0.0, 0.0),
+                  prestress: float = 0.0):
+    """K(t), I(t) and D_xy = J(t) = K + I at times t (units 1/k). `rate(t)` is k(t)/k (default 1);
+    prestress: membrane.prestress (the alphas about the inflated sphere, laws.Law.alphas)."""
     t = np.asarray(t, dtype=np.float64)
-    A, b = _coefficients(G, law, C, lam)
+    A, b = _coefficients(G, law, C, lam, prestress)
     rate = (lambda s: 1.0) if rate is None else rate
 
     def rhs(s, y):
@@ -57,15 +59,15 @@ def D_theory(t, G: float, **kw):
     return linear_theory(t, G, **kw)[2]
 
 
-def D_steady(G: float, law: str = "seed", C: float = 1.0, lam: float = 1.0) -> float:
-    A, b = _coefficients(G, law, C, lam)
+def D_steady(G: float, law: str = "seed", C: float = 1.0, lam: float = 1.0, prestress: float = 0.0) -> float:
+    A, b = _coefficients(G, law, C, lam, prestress)
     K, I = np.linalg.solve(A, -b)
     return float(K + I)
 
 
-def relaxation_times(law: str = "seed", C: float = 1.0, lam: float = 1.0):
+def relaxation_times(law: str = "seed", C: float = 1.0, lam: float = 1.0, prestress: float = 0.0):
     """The two relaxation times of the linear theory, in units mu a / (E h) (slow first)."""
-    A, _ = _coefficients(1.0, law, C, lam)  # G = 1: time unit 1/k = mu a / (E h)
+    A, _ = _coefficients(1.0, law, C, lam, prestress)  # G = 1: time unit 1/k = mu a / (E h)
     ev = np.linalg.eigvals(A)
     return tuple(sorted((-1.0 / ev.real).tolist(), reverse=True))
 

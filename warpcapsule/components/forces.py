@@ -57,11 +57,12 @@ def triangle_reference(X, tris, weight):
     return np.stack([g22 / det, -g12 / det, g11 / det, weight * S0], axis=1), det
 
 
-def refined_membrane(mesh):
+def refined_membrane(mesh, rest_scale: float = 1.0):
     """Tables of the refined membrane of every capsule (its mesh family's `refine`: the four-point rule
     on the latlong grid, the butterfly scheme on the geodesic mesh): fine triangles and weights, the
     map x_fine = S x (CSR S_*) and its transpose (ST_*), fine node -> triangles, the fine reference
-    (triangle_reference) and the fine node of every coarse node."""
+    (triangle_reference) and the fine node of every coarse node. rest_scale: the unstressed shape is
+    the mesh scaled by it (membrane.prestress)."""
     from ..mesh import MESHES
 
     tris, w, cap, starts, idxs, ws, c2f, Xf = [], [], [], [np.zeros(1, np.int64)], [], [], [], []
@@ -70,7 +71,7 @@ def refined_membrane(mesh):
         r = MESHES.get(g.family).refine(g)
         gf, st, idx, wt, parent = r.grid, r.start, r.idx, r.w, r.parent  # parent: coarse element of each fine triangle
         on = mesh.capsule_node_start[c]
-        Xc = mesh.X[on:on + g.n_nodes]
+        Xc = rest_scale * mesh.X[on:on + g.n_nodes]
         Xf_c = np.zeros((gf.n_nodes, 3))
         np.add.at(Xf_c, np.repeat(np.arange(gf.n_nodes), np.diff(st)), wt[:, None] * Xc[idx])
         # weight the fine triangles so that each coarse element keeps its own reference area: the
@@ -125,7 +126,7 @@ class SeedTensions(Component):
                     (mesh.pole_nodes[c, 1], rings[-1, 0], rings[-2, 0] if len(rings) > 1 else -1))
             for k, (p, r1, r2) in enumerate(ends):
                 pole.append(p), ring1.append(r1), ring2.append(r2), ring_n.append(g.N), sign.append(1 - 2 * k)
-        self.tables = dict(minv=m.vectors(seed_node_reference(mesh.X, mesh), T.mat33), pole=m.ints(pole),
+        self.tables = dict(minv=m.vectors(seed_node_reference(model.X_rest, mesh), T.mat33), pole=m.ints(pole),
                            ring1=m.ints(ring1), ring2=m.ints(ring2), ring_n=m.ints(ring_n), sign=m.ints(sign))
         n = model.n_nodes
         self._zeros("node_T", T.mat33, n)
@@ -230,7 +231,7 @@ class EnergyForces(_Sources):
     membrane also x_fine, F_fine (nf,) vec3, the refined nodes and their forces.
 
     `energy` describes the triangles the energy is summed over (the refined grid's, or the grid's own):
-    device tris, tri_ref, tri_capsule; host tris_host, tri_weight, tri_capsule_host, n_nodes and
+    device tris, tri_ref, tri_det0, tri_capsule; host tris_host, tri_weight, tri_capsule_host, n_nodes and
     coarse_to_fine (the fine node of every node)."""
 
     kind = "membrane forces"
@@ -258,7 +259,7 @@ class EnergyForces(_Sources):
         A = model.arrays
         self.refined = bool(sc.numerics.membrane_refine)
         if self.refined:
-            f = refined_membrane(mesh)
+            f = refined_membrane(mesh, model.rest_scale)
             nf = f["X"].shape[0]
             self.tables = dict(tris=m.ints(f["triangles"]), tri_ref=m.vectors(f["tri_ref"], T.vec4),
                                tri_det0=m.scalars(f["tri_det0"]), tri_capsule=m.ints(f["tri_capsule"]),
@@ -271,14 +272,15 @@ class EnergyForces(_Sources):
             self._zeros("F_fine", T.vec3, nf)
             self.passes = ("refine_nodes", "triangle_forces", "gather_node_forces", "restrict_forces")
         else:
-            ref, det0 = triangle_reference(mesh.X, mesh.triangles, mesh.tri_weight)
+            ref, det0 = triangle_reference(model.X_rest, mesh.triangles, mesh.tri_weight)
             self.tables = dict(tris=A["tris"], tri_ref=m.vectors(ref, T.vec4), tri_det0=m.scalars(det0),
                                tri_capsule=A["tri_capsule"], node_tri_start=A["node_tri_start"], node_tri=A["node_tri"])
             host = dict(tris_host=mesh.triangles, tri_weight=mesh.tri_weight, tri_capsule_host=model.tri_capsule,
                         n_nodes=n, coarse_to_fine=np.arange(n))
             self.passes = ("triangle_forces", "gather_node_forces")
         t = self.tables
-        self.energy = SimpleNamespace(tris=t["tris"], tri_ref=t["tri_ref"], tri_capsule=t["tri_capsule"], **host)
+        self.energy = SimpleNamespace(tris=t["tris"], tri_ref=t["tri_ref"], tri_det0=t["tri_det0"],
+                                      tri_capsule=t["tri_capsule"], **host)
         ntf = t["tris"].shape[0]
         self._zeros("tri_force", T.vec3, 3 * ntf)
         self._zeros("tri_energy", model.scalar, ntf)
