@@ -69,3 +69,17 @@ def test_command_on_a_tiny_ladder(tmp_path, capsys):
 def test_bad_output_name(capsys):
     assert cli.main(["convergence", "--outputs", "wobble"]) == 2
     assert "wobble" in capsys.readouterr().err
+
+
+def test_command_ladders_the_geodesic_mesh(tmp_path, capsys):
+    """`--grids g1,g2,g3` ladders the geodesic mesh (h = 2^-s) so that error against run time compares
+    the families; the study re-analyses from its CSV."""
+    out = tmp_path / "conv"
+    rc = cli.main(["convergence", "--set", "time.t_end=0.2", "--grids", "g1,g2,g3", "--dts", "0.02,0.01,0.005",
+                   "--outputs", "D_xy@0.2", "--out", str(out)])
+    assert rc == 0, capsys.readouterr().err
+    rows = (out / "convergence.csv").read_text().strip().splitlines()
+    assert [r.split(",")[0] for r in rows[1:4]] == ["g1", "g2", "g3"] and len(rows) == 1 + 3 + 3
+    assert cli.main(["convergence", "--reanalyse", str(out)]) == 0
+    assert cli.main(["convergence", "--grids", "g1,16x8"]) == 2
+    assert "one mesh family per ladder" in capsys.readouterr().err

@@ -47,7 +47,7 @@ def test_inflated_rest_sphere_carries_the_isotropic_tension():
 
 def test_small_G_with_prestress_follows_the_prestressed_theory():
     """G = 0.0125, alpha = 0.05, kt <= 1 on s = 3: D_xy against the theory about the inflated sphere
-    within 2 % of its final value (measured 1.2 %); the theory without prestress is 47 % above."""
+    within 2 % of its final value (measured 1.24 %); the theory without prestress is 48 % above."""
     G, alpha = 0.0125, 0.05
     m = make_model(**{**GEO3, "membrane.G": G, "membrane.prestress": alpha, "time.t_end": 1.0, "output.every": 5})
     s = simulation.Simulation(m)
@@ -65,6 +65,7 @@ def test_compression_indicator_closed_form(law):
     at that stretch; an inflated one is not."""
     m = make_model(**{**GEO3, "membrane.law": law, "membrane.G": 0.1, "membrane.C": 2.0})
     c = health.Compression(simulation.Simulation(m))
+    assert c.measure(m.arrays["X"])["compressed_area"][0] == 0.0  # at rest: round-off is no compression
     L = laws.get(law)
     for s in (0.95, 1.05):
         d = c.measure(wp.array(s * m.X, dtype=m.types.vec3))

@@ -39,3 +39,16 @@ def test_benchmark_rejects_a_bad_case():
 
     with pytest.raises(SystemExit, match="--cases = '2x8': each case must be written KxNxM"):
         benchmark.main(["--parts", "A", "--cases", "2x8"])
+
+
+def test_fine_grids_script(tmp_path):
+    """scripts/fine_grids.py on tiny meshes: one run per mesh, a completed file is not rerun, a
+    stopped one is diagnosed (its worst element located), the table is written."""
+    import fine_grids
+
+    args = ["--cases", "neo-hookean:0.1", "--meshes", "latlong:8x4,geodesic:1", "--t-end", "0.3", "--out", str(tmp_path)]
+    fine_grids.main(args)
+    assert (tmp_path / "fine_grids.md").exists() and (tmp_path / "fine_grids.csv").exists()
+    mtime = (tmp_path / "neo-hookean_0.1_geodesic_1.h5").stat().st_mtime
+    fine_grids.main(args)  # everything complete: nothing rerun
+    assert (tmp_path / "neo-hookean_0.1_geodesic_1.h5").stat().st_mtime == mtime

@@ -218,11 +218,17 @@ def cmd_convergence(args) -> int:
                 print(line)
         return 0
     scene, path = load_scene(args)
-    grids = sc.parse_grids(args.grids)
+    grids = sc.parse_meshes(args.grids)
     if args.tols:
         dts, tols = ["auto"], _numbers(args.tols, "--tols")
     else:
         dts, tols = _numbers(args.dts, "--dts"), None
+        for integ in args.integrators.split(","):  # every fixed step must be stable on the finest grid
+            if integ in stepper.INTEGRATORS:
+                try:
+                    scene.replace(**{**grids[-1].keys, "time.dt": max(dts), "time.integrator": integ})
+                except SceneError as e:
+                    raise SceneError(f"--dts {args.dts!r} on {grids[-1].label} ({integ}): {str(e).split(': ', 1)[1]}") from None
     integrators, precisions = args.integrators.split(","), args.precisions.split(",")
     for v in integrators:
         if v not in stepper.INTEGRATORS:
@@ -300,8 +306,8 @@ def main(argv=None) -> int:
 
     q = sub.add_parser("convergence", help="error against run time over grids, time steps, integrators, precisions")
     scene_args(q)
-    q.add_argument("--grids", default="8x4,16x8,24x12,32x16")
-    q.add_argument("--dts", default="0.02,0.01,0.005", help="fixed time steps, coarse to fine")
+    q.add_argument("--grids", default="8x4,16x8,24x12,32x16", help="a ladder NxM,... (latlong) or gS,... (geodesic)")
+    q.add_argument("--dts", default="0.008,0.004,0.002", help="fixed time steps, coarse to fine (each below the finest grid's explicit limit)")
     q.add_argument("--tols", default=None, help='tolerances for dt = "auto" instead of --dts, loose to tight')
     q.add_argument("--integrators", default="rk2")
     q.add_argument("--precisions", default="fp64")

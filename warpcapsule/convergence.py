@@ -88,7 +88,7 @@ def output_value(name: str, s) -> float:
 
 @dataclass
 class Run:
-    grid: tuple
+    grid: tuple  # scene.MeshLevel
     dt: object
     integrator: str
     precision: str
@@ -101,7 +101,7 @@ class Run:
 
     @property
     def label(self):
-        return f"{self.grid[0]}x{self.grid[1]} dt={self.dt} {self.integrator} {self.precision}"
+        return f"{self.grid.label} dt={self.dt} {self.integrator} {self.precision}"
 
     @property
     def summary(self):
@@ -109,7 +109,8 @@ class Run:
 
 
 def run_one(scene, grid, dt, integrator, precision, device, outputs, tol=None) -> Run:
-    over = {"capsule.grid": list(grid), "time.integrator": integrator, "output.frames": False}
+    grid = grid if isinstance(grid, sc.MeshLevel) else sc.MeshLevel("latlong", grid)
+    over = {**grid.keys, "time.integrator": integrator, "output.frames": False}
     if dt == "auto":
         over.update({"time.dt": "auto", "time.integrator": integrator if stp.INTEGRATORS[integrator].adaptive else "rk23"})
         if tol is not None:
@@ -124,14 +125,14 @@ def run_one(scene, grid, dt, integrator, precision, device, outputs, tol=None) -
     r = s.run()
     vals = {o: (output_value(o, s) if len(s.series("t")) else float("nan")) for o in outputs}
     label_dt = dt if dt != "auto" else f"auto(tol={tol if tol is not None else s2.time.tol:g})"
-    return Run(tuple(grid), label_dt, s2.time.integrator, precision, device, vals, r.wall_time, r.steps, r.status)
+    return Run(grid, label_dt, s2.time.integrator, precision, device, vals, r.wall_time, r.steps, r.status)
 
 
 def study(scene, grids, dts, integrators=("rk2",), precisions=("fp64",), outputs=("D_inf",), device="cpu",
           tols=None, log=print):
     """Run the ladders; returns (runs, references, orders) with errors filled in.
 
-    grids: list of (N, M), coarse to fine; dts: fixed time steps (coarse to fine) or ["auto"] with
+    grids: list of scene.MeshLevel (or (N, M) of latlong grids), coarse to fine, one family; dts: fixed time steps (coarse to fine) or ["auto"] with
     tols (loose to tight). The space ladder runs every grid with dt = "auto" at space_tol (each grid at
     its own stable step, so the coarse grids stay cheap; its time error is checked by the time ladder),
     the first integrator (rk23 for auto) and the first precision; the time ladder runs the finest grid
@@ -153,7 +154,7 @@ def study(scene, grids, dts, integrators=("rk2",), precisions=("fp64",), outputs
 def analyse(space, time_runs, outputs, dts, log=print):
     """References (Richardson over the space ladder) and observed orders (space, and time per ladder)."""
     refs, orders = {}, {}
-    hs = [1.0 / r.grid[0] for r in space]
+    hs = [r.grid.h for r in space]
     for o in outputs:
         vals = [r.outputs[o] for r in space]
         if o in EXACT:
@@ -206,7 +207,7 @@ def load(folder):
                                               "steps", "s_per_step") and not k.startswith("err_")]
     runs = []
     for r in rows:
-        grid = sc.parse_grids(r["grid"], "convergence.csv grid")[0]
+        grid = sc.parse_meshes(r["grid"], "convergence.csv grid")[0]
         runs.append(Run(grid, r["dt"], r["integrator"], r["precision"], r["device"], {o: float(r[o]) for o in outputs},
                         float(r["wall_s"]), int(r["steps"]), r["status"]))
     space = [r for r in runs if str(r.dt).startswith("auto")]
@@ -219,10 +220,10 @@ def load(folder):
                 if best is None or float(r.dt) < float(best.dt):
                     by_grid[r.grid] = r
         space = [by_grid[g] for g in sorted(by_grid)]
-    finest = max(r.grid[0] for r in runs)
+    finest = min(r.grid.h for r in runs)
     time_runs = {}
     for r in runs:
-        if r.grid[0] == finest and not str(r.dt).startswith("auto"):
+        if r.grid.h == finest and not str(r.dt).startswith("auto"):
             time_runs.setdefault((r.integrator, r.precision), []).append(r)
     dts = sorted({float(r.dt) for rs in time_runs.values() for r in rs}, reverse=True) or ["auto"]
     tl = [(i, p, sorted(rs, key=lambda r: -float(r.dt))) for (i, p), rs in time_runs.items()]
@@ -253,7 +254,7 @@ def recommend(runs, refs, output, levels=(0.01, 0.001)):
         ok = [r for r in runs if r.errors[output] <= target]
         if ok:
             r = min(ok, key=lambda r: r.wall)
-            out.append(f"for {100 * lev:g} % in {output}: {r.grid[0]}x{r.grid[1]}, dt = {r.dt}, {r.integrator}, "
+            out.append(f"for {100 * lev:g} % in {output}: {r.grid.label}, dt = {r.dt}, {r.integrator}, "
                        f"{r.precision}: {r.wall:.1f} s on {r.device}")
         else:
             out.append(f"for {100 * lev:g} % in {output}: no run of this study reaches it")
@@ -268,7 +269,7 @@ def write(out: Path, scene_name, runs, refs, orders, outputs, device):
         w.writerow(["grid", "dt", "integrator", "precision", "device", "status", "wall_s", "steps", "s_per_step"]
                    + [f"{o}" for o in outputs] + [f"err_{o}" for o in outputs])
         for r in runs:
-            w.writerow([f"{r.grid[0]}x{r.grid[1]}", r.dt, r.integrator, r.precision, r.device, r.status, f"{r.wall:.4g}",
+            w.writerow([r.grid.label, r.dt, r.integrator, r.precision, r.device, r.status, f"{r.wall:.4g}",
                         r.steps, f"{r.wall / max(r.steps, 1):.4g}"] + [f"{r.outputs[o]:.10g}" for o in outputs]
                        + [f"{r.errors[o]:.3g}" for o in outputs])
     md = [f"# Convergence and cost: {scene_name}", "", f"device {device} (host {host})", "",
@@ -276,7 +277,7 @@ def write(out: Path, scene_name, runs, refs, orders, outputs, device):
               f"{o} | error" for o in outputs) + " |",
           "| --- | --- | --- | --- | --- | --- | --- | " + " | ".join("--- | ---" for _ in outputs) + " |"]
     for r in runs:
-        md.append(f"| {r.grid[0]}x{r.grid[1]} | {r.dt} | {r.integrator} | {r.precision} | {r.wall:.2f} | {r.steps} | "
+        md.append(f"| {r.grid.label} | {r.dt} | {r.integrator} | {r.precision} | {r.wall:.2f} | {r.steps} | "
                   f"{1e3 * r.wall / max(r.steps, 1):.2f} | " + " | ".join(
                       f"{r.outputs[o]:.6g} | {r.errors[o]:.2e}" for o in outputs) + " |")
     md += ["", "| output | Richardson reference | observed orders |", "| --- | --- | --- |"]
@@ -297,7 +298,7 @@ def write(out: Path, scene_name, runs, refs, orders, outputs, device):
         for r in runs:
             e = max(r.errors[o], 1e-17)
             ax.loglog(r.wall, e, "o", ms=4, color="C0" if r.precision == "fp64" else "C3")
-            ax.annotate(f"{r.grid[0]}x{r.grid[1]} {r.dt} {r.integrator}", (r.wall, e), fontsize=5)
+            ax.annotate(f"{r.grid.label} {r.dt} {r.integrator}", (r.wall, e), fontsize=5)
         fr = pareto(runs, o)
         ax.loglog([r.wall for r in fr], [max(r.errors[o], 1e-17) for r in fr], "k-", lw=1, label="cheapest front")
         for lev in (0.01, 0.001):

@@ -95,6 +95,9 @@ class HealthMonitor:
         self.umbrella = umbrella_tables(model)
         self.V0 = dg.volume_area(X, tris, mesh.tri_weight, mesh.capsule_tri_start)[0]
         self.last = {}
+        # the advice for each capsule's mesh
+        self.finer = ["a finer capsule.grid (or capsule.mesh = \"geodesic\", which has no poles)"
+                      if g.rings.size else "more capsule.subdivisions" for g in mesh.grids]
 
     def measure(self, x) -> dict:
         A, m = self.arr, self.model.arrays
@@ -116,6 +119,7 @@ class HealthMonitor:
         h = self.measure(x)
         cfg = self.cfg
         cap = lambda i: f" (capsule {i})" if self.model.mesh.n_capsules > 1 else ""  # noqa: E731
+        finer = lambda i: self.finer[i]  # noqa: E731
         if np.any(h["nonfinite"] > 0):
             i = int(np.argmax(h["nonfinite"] > 0))
             raise StopRun(f"non-finite node positions{cap(i)}", 'use a smaller time.dt, or dt = "auto"', "nonfinite")
@@ -123,19 +127,19 @@ class HealthMonitor:
             i = int(np.argmin(np.minimum(h["min_cos"], h["min_area"])))
             raise StopRun(f"an element folded or collapsed{cap(i)} (area ratio {h['min_area'][i]:.3g}, "
                           f"normal cosine {h['min_cos'][i]:.3g})",
-                          "use a smaller time.dt, a finer capsule.grid, or numerics.smoothing = true", "fold")
+                          f"use a smaller time.dt or {finer(i)}", "fold")
         lim = math.cos(math.radians(cfg.normal_angle))
         if np.any(h["min_cos"] < lim) or np.any(h["aspect_growth"] > cfg.aspect_growth):
             i = int(np.argmin(h["min_cos"]))
             ang = math.degrees(math.acos(max(-1.0, min(1.0, h["min_cos"][i]))))
             raise StopRun(f"the grid no longer resolves the shape{cap(i)} (normals {ang:.0f} degrees apart, "
-                          f"aspect ratio grown {h['aspect_growth'][i]:.3g}-fold)", "use a finer capsule.grid",
-                          "resolution")
+                          f"aspect ratio grown {h['aspect_growth'][i]:.3g}-fold)", f"use {finer(i)}", "resolution")
         if np.any(h["sawtooth"] > cfg.sawtooth):
             i = int(np.argmax(h["sawtooth"]))
             raise StopRun(f"grid-scale (sawtooth) oscillation {h['sawtooth'][i]:.3g} above {cfg.sawtooth:g} of the "
-                          f"capsule size{cap(i)}", 'use membrane.forces = "energy", a smaller time.dt, or '
-                          "numerics.smoothing = true", "sawtooth")
+                          f"capsule size{cap(i)}", 'use membrane.forces = "energy", a smaller time.dt'
+                          + (", or numerics.smoothing = true" if self.model.mesh.grids[i].rings.size else ""),
+                          "sawtooth")
         dv = np.abs(h["volume"] - 1.0)
         if np.any(dv > cfg.volume):
             i = int(np.argmax(dv))
@@ -147,7 +151,8 @@ class HealthMonitor:
 class Compression:
     """The wrinkling indicator of membranes with forces from a discrete energy (components/forces.py
     EnergyForces): per capsule the smallest principal tension T_min (units mu k a) and the fraction of
-    the membrane's area whose smaller principal tension is negative (compressed_area). A membrane
+    the membrane's area whose smaller principal tension is negative (below -1e-6 of the law's modulus,
+    so that round-off at rest does not count; compressed_area). A membrane
     without bending stiffness has no resistance to compression: where it is compressed it buckles at
     the shortest wavelength the grid allows, so a stop for folding, lost resolution or a sawtooth that
     follows compression is physical (wrinkling, Lac et al. 2004), not a numerical failure."""
@@ -161,6 +166,9 @@ class Compression:
         self.t_min = m.zeros(m.scalar, nt)
         self.area = m.zeros(m.scalar, nt)
         self.cap = e.tri_capsule_host
+        # compressed: a principal tension below -1e-6 of the capsule's modulus (the law's first parameter,
+        # about 1/G): round-off at rest is not compression
+        self.threshold = -1e-6 * np.array([abs(p[0]) for p in m.cap_params])[self.cap]
 
     def measure(self, x, evaluated: bool = False) -> dict:
         """At positions x (device): {"T_min": (nc,), "compressed_area": (nc,)}. evaluated: the forces
@@ -173,7 +181,7 @@ class Compression:
                                        A["cap_p"], self.t_min, self.area)
         tm, S = self.t_min.numpy().astype(np.float64), self.area.numpy().astype(np.float64)
         nc = self.model.n_capsules
-        comp = np.bincount(self.cap, S * (tm < 0), nc) / np.bincount(self.cap, S, nc)
+        comp = np.bincount(self.cap, S * (tm < self.threshold), nc) / np.bincount(self.cap, S, nc)
         tmin = np.full(nc, np.inf)
         np.minimum.at(tmin, self.cap, tm)
         return {"T_min": tmin, "compressed_area": comp}

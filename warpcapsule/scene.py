@@ -20,10 +20,10 @@ from pathlib import Path
 from typing import Any
 
 from .errors import SceneError
-from .schema import MAX_STEPS, SCHEMA, Key, parse_grids, schema_markdown
+from .schema import MAX_STEPS, SCHEMA, Key, MeshLevel, parse_grids, parse_meshes, schema_markdown
 
-__all__ = ["Scene", "Section", "SceneError", "SCHEMA", "Key", "load", "from_dict", "default", "dumps",
-           "parse_grids", "parse_overrides", "schema_markdown"]
+__all__ = ["Scene", "Section", "SceneError", "SCHEMA", "Key", "MeshLevel", "load", "from_dict", "default", "dumps",
+           "parse_grids", "parse_meshes", "parse_overrides", "schema_markdown"]
 
 
 def _toml_string(v: str) -> str:

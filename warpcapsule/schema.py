@@ -84,6 +84,47 @@ def parse_grids(text: str, field: str = "--grids") -> list:
     return out
 
 
+class MeshLevel(tuple):
+    """One rung of a resolution ladder: ("latlong", (N, M)) or ("geodesic", s), written NxM or gS."""
+
+    def __new__(cls, family: str, res):
+        return super().__new__(cls, (family, tuple(res) if family == "latlong" else int(res)))
+
+    @property
+    def family(self) -> str:
+        return self[0]
+
+    @property
+    def label(self) -> str:
+        return f"{self[1][0]}x{self[1][1]}" if self[0] == "latlong" else f"g{self[1]}"
+
+    @property
+    def h(self) -> float:
+        """Mesh size for Richardson extrapolation: 1/N (latlong), 2^-s (geodesic)."""
+        return 1.0 / self[1][0] if self[0] == "latlong" else 2.0 ** -self[1]
+
+    @property
+    def keys(self) -> dict:
+        """The scene overrides that select this mesh."""
+        if self[0] == "latlong":
+            return {"capsule.mesh": "latlong", "capsule.grid": list(self[1])}
+        return {"capsule.mesh": "geodesic", "capsule.subdivisions": self[1]}
+
+
+def parse_meshes(text: str, field: str = "--grids") -> list:
+    """A ladder of one mesh family: NxM,... (latlong) or gS,... (geodesic, S subdivisions)."""
+    items = [g.strip() for g in text.split(",")]
+    if all(g.startswith("g") and g[1:].isdigit() for g in items):
+        out = [MeshLevel("geodesic", int(g[1:])) for g in items]
+        for g, m in zip(items, out):
+            if not 0 <= m[1] <= 8:
+                raise SceneError(f"{field} = {g!r}: geodesic subdivisions must be in 0..8")
+        return out
+    if any(g.startswith("g") for g in items):
+        raise SceneError(f"{field} = {text!r}: one mesh family per ladder: NxM,... (latlong) or gS,... (geodesic)")
+    return [MeshLevel("latlong", g) for g in parse_grids(text, field)]
+
+
 def _vec3(v):
     if len(v) != 3 or not all(_number(k) for k in v):
         return "must be a list of 3 finite numbers"

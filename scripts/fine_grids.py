@@ -1,0 +1,134 @@
+"""Fine grids that run: the seed's cases on both mesh families, to kt = 10, resumable across calls.
+
+    python scripts/fine_grids.py --device cuda:0 --cases all --meshes latlong:64x32,geodesic:4 --out docs/fine_grids
+    python scripts/fine_grids.py --cases neo-hookean:0.1 --meshes latlong:64x32,latlong-x:64x32,geodesic:4
+
+A case is LAW:G (seed, neo-hookean, skalak); a mesh is latlong:NxM (poles on the vorticity axis, the
+seed's), latlong-x:NxM (the same grid with its poles on the x axis: the discriminating test of
+docs/method.md), or geodesic:S. Every run writes OUT/<case>_<mesh>.h5 with dt = "auto"; a file that
+exists is resumed (`warpcapsule resume`), so long runs continue across calls. For a run that stops,
+the diagnosis reads its last frame: where the worst element lies (polar angle of its centroid from
+the vorticity axis, and from the grid's own pole axis), its smaller principal tension, and the
+membrane's compressed area. Writes fine_grids.md and fine_grids.csv.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+import numpy as np
+import warp as wp
+
+from warpcapsule import health, mesh
+from warpcapsule import model as mdl
+from warpcapsule import output
+from warpcapsule import scene as sc
+from warpcapsule import simulation as sim
+
+CASES = ["seed:0.1", "seed:0.05", "seed:0.2", "neo-hookean:0.1", "neo-hookean:0.05", "neo-hookean:0.2", "skalak:0.1"]
+
+
+def mesh_keys(spec: str) -> dict:
+    kind, res = spec.split(":")
+    if kind == "geodesic":
+        return {"capsule.mesh": "geodesic", "capsule.subdivisions": int(res)}
+    N, M = (int(v) for v in res.split("x"))
+    return {"capsule.mesh": "latlong", "capsule.grid": [N, M], "capsule.grid_axis": "x" if kind == "latlong-x" else "z"}
+
+
+def scene_for(case: str, mspec: str, t_end: float):
+    law, G = case.split(":")
+    keys = {"membrane.law": law, "membrane.G": float(G), "time.t_end": t_end, "time.dt": "auto",
+            "time.integrator": "rk23", "output.interval": 0.25, "output.frames": True, **mesh_keys(mspec)}
+    if law == "skalak":
+        keys["membrane.C"] = 1.0
+    return sc.default().replace(**keys)
+
+
+def diagnose(path: Path, device: str) -> dict:
+    """Where the last frame of a run is worst: the element with the smallest normal cosine."""
+    run = output.read_run(path)
+    m = mdl.Model.from_scene(run.scene, device=device)
+    x = run.frame("x", -1)
+    cos = mesh.normal_cosines(x, m.mesh.triangles)
+    t = int(np.argmin(cos))
+    cen = x[m.mesh.triangles[t]].mean(axis=0) - x.mean(axis=0)
+    polar = np.degrees(np.arccos(np.clip(cen[2] / np.linalg.norm(cen), -1, 1)))
+    g = m.mesh.grids[0]
+    axis = {"z": 2, "x": 0, "y": 1}[g.pole_axis]
+    from_pole = np.degrees(np.arccos(np.clip(abs(cen[axis]) / np.linalg.norm(cen), -1, 1)))
+    s = sim.Simulation(m)
+    c = health.Compression(s)
+    d = c.measure(wp.array(x, dtype=m.types.vec3, device=device))
+    tm = c.t_min.numpy().astype(np.float64)
+    # the energy triangle nearest the worst element's centroid
+    et = c.energy.tris_host
+    xe = c.forces.positions(wp.array(x, dtype=m.types.vec3, device=device)).numpy()
+    k = int(np.argmin(np.linalg.norm(xe[et].mean(axis=1) - (cen + x.mean(axis=0)), axis=1)))
+    return dict(worst_cos=float(cos[t]), worst_polar_deg=float(min(polar, 180 - polar)),
+                worst_from_pole_deg=float(from_pole), worst_T_min=float(tm[k]),
+                compressed_area=float(d["compressed_area"][0]), T_min=float(d["T_min"][0]))
+
+
+def run_case(case, mspec, t_end, device, out: Path) -> dict:
+    p = out / f"{case.replace(':', '_')}_{mspec.replace(':', '_')}.h5"
+    sc_ = scene_for(case, mspec, t_end)
+    if p.exists():
+        r0 = output.read_run(p)
+        if r0.status == "completed" and r0.t[-1] >= t_end - 1e-9:
+            res = None
+        elif r0.status in ("running", "interrupted") or (r0.status == "completed" and r0.t[-1] < t_end):
+            res = sim.Simulation.resume(p, t_end=t_end, device=device).run()
+        else:
+            res = None  # stopped or failed: a finding, kept
+    else:
+        res = sim.Simulation(mdl.Model.from_scene(sc_, device=device), path=p).run()
+    run = output.read_run(p)
+    t, D, th = run.t, np.atleast_2d(run.D_xy.T).T[:, 0], np.atleast_2d(run.theta.T).T[:, 0]
+    late = t >= t[-1] - 2.0
+    row = dict(case=case, mesh=mspec, nodes=int(run.mesh["X"].shape[0]), status=run.status,
+               t=float(t[-1]), D_inf=float(D[late].mean()), D_spread=float(np.ptp(D[late])),
+               theta_inf=float(th[late].mean() / np.pi), reason=run.attrs.get("reason", "").split(";")[0],
+               wall_s=float(run.attrs.get("wall_time", np.nan)), steps=int(run.attrs.get("steps", 0)),
+               compressed_area=float(np.atleast_1d(run.diagnostics.get("compressed_area", [np.nan]))[-1]),
+               sawtooth_max=float(np.max(run.diagnostics.get("sawtooth", [np.nan]))))
+    if run.status == "stopped":
+        row.update(diagnose(p, device))
+    print(row, flush=True)
+    return row
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--cases", default="neo-hookean:0.1", help="LAW:G,... or all")
+    ap.add_argument("--meshes", default="latlong:16x8,geodesic:2")
+    ap.add_argument("--t-end", type=float, default=10.0)
+    ap.add_argument("--out", default="fine_grids")
+    a = ap.parse_args(argv)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    cases = CASES if a.cases == "all" else a.cases.split(",")
+    rows = [run_case(c, ms, a.t_end, a.device, out) for c in cases for ms in a.meshes.split(",")]
+    keys = sorted({k for r in rows for k in r})
+    with open(out / "fine_grids.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+    md = [f"# Fine grids ({a.device}, dt = auto, to kt = {a.t_end:g})", "",
+          "| case | mesh | nodes | status | kt | D_inf | theta_inf / pi | compressed area | worst element: polar angle "
+          "from z / from the grid's poles (deg) | its T_min | reason |",
+          "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for r in rows:
+        worst = (f"{r['worst_polar_deg']:.1f} / {r['worst_from_pole_deg']:.1f}" if "worst_polar_deg" in r else "")
+        tmin = f"{r['worst_T_min']:.3g}" if "worst_T_min" in r else ""
+        md.append(f"| {r['case']} | {r['mesh']} | {r['nodes']} | {r['status']} | {r['t']:.2f} | {r['D_inf']:.4f} | "
+                  f"{r['theta_inf']:.4f} | {r['compressed_area']:.2f} | {worst} | {tmin} | {r['reason']} |")
+    (out / "fine_grids.md").write_text("\n".join(md) + "\n")
+    print("\n".join(md))
+
+
+if __name__ == "__main__":
+    main()
