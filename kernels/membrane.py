@@ -57,6 +57,15 @@ def build(scalar):
         l2s = J2 / l1s
         return Tn, vec2(wp.sqrt(l1s), wp.sqrt(l2s))
 
+    @wp.func
+    def gram(e1: vec3, e2: vec3, r: vec4):
+        """(g11, g12, g22, tr C) of a triangle's current edges e1, e2 against its reference r = tri_ref
+        (G0^-1 entries): C = G0^-1 g, so tr C = l1^2 + l2^2."""
+        g11 = wp.dot(e1, e1)
+        g12 = wp.dot(e1, e2)
+        g22 = wp.dot(e2, e2)
+        return vec4(g11, g12, g22, r[0] * g11 + two * r[1] * g12 + r[2] * g22)
+
     @wp.kernel(module="unique")
     def node_tensions_seed(
         x: wp.array(dtype=vec3),
@@ -146,11 +155,9 @@ def build(scalar):
         e1 = x[tris[t, 1]] - xa
         e2 = x[tris[t, 2]] - xa
         r = tri_ref[t]
-        g11 = wp.dot(e1, e1)
-        g12 = wp.dot(e1, e2)
-        g22 = wp.dot(e2, e2)
+        gm = gram(e1, e2, r)
+        g11, g12, g22, trC = gm[0], gm[1], gm[2], gm[3]
         detg = g11 * g22 - g12 * g12
-        trC = r[0] * g11 + two * r[1] * g12 + r[2] * g22
         A1 = half * wp.log(detg / tri_det0[t])
         A2 = half * (trC - two)
         c = tri_capsule[t]
@@ -222,12 +229,9 @@ def build(scalar):
         e1 = x[tris[t, 1]] - xa
         e2 = x[tris[t, 2]] - xa
         r = tri_ref[t]
-        g11 = wp.dot(e1, e1)
-        g12 = wp.dot(e1, e2)
-        g22 = wp.dot(e2, e2)
-        detg = g11 * g22 - g12 * g12
-        J2 = detg / tri_det0[t]
-        trC = r[0] * g11 + two * r[1] * g12 + r[2] * g22
+        gm = gram(e1, e2, r)
+        trC = gm[3]
+        J2 = (gm[0] * gm[2] - gm[1] * gm[1]) / tri_det0[t]
         c = tri_capsule[t]
         dW = law_dW(cap_law[c], cap_p[c], half * wp.log(J2), half * (trC - two))
         disc = wp.sqrt(wp.max(trC * trC - scalar(4.0) * J2, zero))

@@ -116,6 +116,12 @@ def equivalent_radius_scale(g, X) -> float:
     return float((4.0 * math.pi / 3.0 / V) ** (1.0 / 3.0))
 
 
+def rest_positions(g, spec) -> np.ndarray:
+    """A topology's sphere directions mapped onto the capsule's shape, scaled to unit equivalent radius."""
+    X = gridmod.reference_positions(g, capsule_profile(spec), capsule_frame(spec))
+    return X * equivalent_radius_scale(g, X)
+
+
 def spheroid_spacing_factor(spec) -> float:
     """How a shape scales the unit sphere's smallest spacing: by its smaller semi-axis for a spheroid."""
     aspect = spec.aspect if spec.shape == "spheroid" else 1.0
@@ -162,8 +168,7 @@ class LatLong(_Family):
         g = gridmod.build_grid(N, M)
         if spec.grid_axis != "z":
             g = dataclasses.replace(g, directions=g.directions @ LatLong.AXES[spec.grid_axis].T, pole_axis=spec.grid_axis)
-        X = gridmod.reference_positions(g, capsule_profile(spec), capsule_frame(spec))
-        return g, X * equivalent_radius_scale(g, X)
+        return g, rest_positions(g, spec)
 
     @staticmethod
     def label(spec) -> str:
@@ -230,8 +235,7 @@ class Geodesic(_Family):
     @staticmethod
     def build(spec):
         g = geodesic.build_grid(spec.subdivisions)
-        X = gridmod.reference_positions(g, capsule_profile(spec), capsule_frame(spec))
-        return g, X * equivalent_radius_scale(g, X)
+        return g, rest_positions(g, spec)
 
     @staticmethod
     def label(spec) -> str:
