@@ -75,16 +75,12 @@ def diagnose(path: Path, device: str) -> dict:
 def run_case(case, mspec, t_end, device, out: Path) -> dict:
     p = out / f"{case.replace(':', '_')}_{mspec.replace(':', '_')}.h5"
     sc_ = scene_for(case, mspec, t_end)
-    if p.exists():
+    if not p.exists():
+        sim.Simulation(mdl.Model.from_scene(sc_, device=device), path=p).run()
+    else:  # continue what was cut short; a completed run is kept, and so is a stop (a finding)
         r0 = output.read_run(p)
-        if r0.status == "completed" and r0.t[-1] >= t_end - 1e-9:
-            res = None
-        elif r0.status in ("running", "interrupted") or (r0.status == "completed" and r0.t[-1] < t_end):
-            res = sim.Simulation.resume(p, t_end=t_end, device=device).run()
-        else:
-            res = None  # stopped or failed: a finding, kept
-    else:
-        res = sim.Simulation(mdl.Model.from_scene(sc_, device=device), path=p).run()
+        if r0.status in ("running", "interrupted") or (r0.status == "completed" and r0.t[-1] < t_end - 1e-9):
+            sim.Simulation.resume(p, t_end=t_end, device=device).run()
     run = output.read_run(p)
     t, D, th = run.t, np.atleast_2d(run.D_xy.T).T[:, 0], np.atleast_2d(run.theta.T).T[:, 0]
     late = t >= t[-1] - 2.0

@@ -39,7 +39,6 @@ import math
 import numpy as np
 
 from . import diagnostics as dg
-from .components.forces import SeedTensions
 from .geodesic import node_normals
 from .mesh import MESHES
 from .kernels import membrane
@@ -123,17 +122,14 @@ class MembraneFields:
     name = "fields"
 
     def __init__(self, sim):
-        if hasattr(sim.velocity.forces, "energy"):
-            self.tri, self.seed = TriangleTensions(sim), None
-        else:
-            self.tri, self.seed = None, SeedTensions(sim.model)
+        self.tri = TriangleTensions(sim) if hasattr(sim.velocity.forces, "energy") else None
 
     def scheme_tensions(self, sim, x):
-        """Nodal tensions, normals and stretches of the scheme that moves the capsule: the seed's
-        central differences, or the energy triangles' averaged to the nodes (normals: area-weighted)."""
+        """Nodal tensions, normals and stretches of the scheme that moves the capsule at the frame's
+        velocity evaluation: the seed forces' own central-difference outputs, or the energy triangles'
+        averaged to the nodes (normals: area-weighted)."""
         if self.tri is None:
-            self.seed.evaluate(sim.state.x)
-            o = self.seed.outputs
+            o = sim.velocity.forces.outputs
             return tuple(o[k].numpy().astype(np.float64) for k in ("node_T", "node_n", "node_stretch"))
         Tn, stn = self.tri.nodal(sim)
         return Tn, node_normals(x, sim.model.mesh.triangles), stn
@@ -179,8 +175,6 @@ class ParticleStress:
             self.tri = TriangleTensions(sim)
             # the sources' capsule: that of the edge's first node
             self.src_capsule = m.mesh.node_capsule[m.mesh.edges[:, 0]]
-        else:
-            self.seed = SeedTensions(m)
 
     def tensors(self, sim, x):
         """(Sigma_A, Sigma_B) per capsule, (n_caps, 3, 3), from the last velocity evaluation at x."""
@@ -203,8 +197,7 @@ class ParticleStress:
             cen = np.array([x[[v for v in e if v >= 0]].mean(axis=0) for e in el])
             ecap = m.mesh.node_capsule[el[:, 0]]
             np.add.at(SA, ecap, (ea[:, None, None]) * np.einsum("ei,ej->eij", ef, cen))
-            self.seed.evaluate(sim.state.x)
-            Tn = self.seed.outputs["node_T"].numpy().astype(np.float64)
+            Tn = forces.outputs["node_T"].numpy().astype(np.float64)  # the seed forces' own, at x
             tris = m.mesh.triangles
             St = m.mesh.tri_weight * triangle_areas(x, tris)
             An = np.zeros(m.n_nodes)

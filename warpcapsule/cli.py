@@ -51,8 +51,8 @@ def load_scene(args):
     return sc.load(text=text, overrides=sc.parse_overrides(args.set)), path
 
 
-def _numbers(text: str, option: str, positive: bool = True) -> list:
-    """Comma-separated numbers of an option, or a SceneError naming it."""
+def _numbers(text: str, option: str) -> list:
+    """Comma-separated numbers > 0 of an option, or a SceneError naming it."""
     from .errors import SceneError
 
     out = []
@@ -61,7 +61,7 @@ def _numbers(text: str, option: str, positive: bool = True) -> list:
             x = float(v)
         except ValueError:
             raise SceneError(f"{option} = {text!r}: {v.strip()!r} is not a number") from None
-        if not math.isfinite(x) or (positive and x <= 0):
+        if not math.isfinite(x) or x <= 0:
             raise SceneError(f"{option} = {text!r}: every value must be a finite number > 0")
         out.append(x)
     return out

@@ -2,18 +2,18 @@
 times (every triangle into four, the new nodes projected onto the unit sphere), as in Ramanujan &
 Pozrikidis (1998) and most modern capsule codes. 10 * 4^s + 2 nodes, 20 * 4^s triangles; every node
 has 6 neighbours but the 12 vertices of the icosahedron (5): no poles, elements of near-uniform size
-(area ratio max/min 1.26 at s = 3, 1.31 as s grows).
+(area ratio max/min 1.29 at s = 3, 1.30 as s grows).
 
 Topology is returned as a `grid.Grid` whose elements are the triangles themselves (weight 1, no
 pole corners, no grid lines: xi/eta neighbours -1, no meridians or rings), so every component that
 works on triangles runs on it unchanged. What the latlong grid does along its grid lines is done
 here from the surface itself:
 
-  refinement      the modified butterfly scheme (Dyn, Levin & Gregory 1990; Zorin, Schroeder &
-                  Sweldens 1996 at the valence-5 vertices): an interpolatory subdivision, the
-                  triangle counterpart of the four-point rule, as a fixed linear map x_fine = S x
-  trace           the intersection of the surface with the plane z = z0: one point per crossed edge,
-                  linear along the edge, chained into a closed loop
+  trace           the intersection with the plane z = z0 of the surface refined twice by the modified
+                  butterfly scheme (Dyn, Levin & Gregory 1990; Zorin, Schroeder & Sweldens 1996 at the
+                  valence-5 vertices; a fixed linear map x_fine = S x): one point per crossed edge,
+                  linear along the edge, chained into a closed loop (the membrane energy is summed on
+                  the unrefined triangles: mesh.Geodesic.refine says why)
   roughness       the grid-scale content of the positions: |L s| / 3 with s = (L x) . n the normal
                   part of the umbrella Laplacian (x_i minus the mean of its neighbours)
 """
@@ -71,7 +71,10 @@ def sphere(subdivisions: int):
     return x, t
 
 
+@functools.cache
 def build_grid(subdivisions: int) -> Grid:
+    """The topology of the s-times subdivided icosahedron (cached: its neighbour rings are a Python
+    loop, and the explicit-step estimate of every scene validation asks for it)."""
     d, tris = sphere(subdivisions)
     n, nt = d.shape[0], tris.shape[0]
     nbr = neighbour_csr(n, tris)
@@ -209,13 +212,12 @@ def node_normals(x: np.ndarray, tris: np.ndarray) -> np.ndarray:
     return n / np.maximum(np.linalg.norm(n, axis=1), 1e-300)[:, None]
 
 
-def roughness(x: np.ndarray, start: np.ndarray, nbr: np.ndarray, tris: np.ndarray, nodes=None) -> float:
+def roughness(x: np.ndarray, start: np.ndarray, nbr: np.ndarray, tris: np.ndarray) -> float:
     """Grid-scale (node-to-node) content of the surface, in units of a: max_i |(L s)_i| / 3 with
     s_i = (L x)_i . n_i the normal part of the umbrella Laplacian L x_i = x_i - mean of its
     neighbours. Smooth shapes give O(h^2) (the sphere at rest: 3.7e-4, 9.0e-5, 2.2e-5 at s = 3, 4, 5);
     a node-to-node pattern of normal amplitude a gives about a (3.2 a / 3 for random signs), like the
-    latlong indicator's amplitude / size. NumPy twin of kernels/health.py umbrella_roughness.
-    nodes: the nodes to measure (default all)."""
+    latlong indicator's amplitude / size. NumPy twin of kernels/health.py umbrella_roughness."""
     deg = np.diff(start)
     owner = np.repeat(np.arange(len(deg)), deg)
     n = node_normals(x, tris)
@@ -226,9 +228,7 @@ def roughness(x: np.ndarray, start: np.ndarray, nbr: np.ndarray, tris: np.ndarra
         return v - m / (deg[:, None] if v.ndim == 2 else np.maximum(deg, 1))
 
     s = np.einsum("ij,ij->i", lap(x), n)
-    r = np.abs(lap(s))
-    r = r if nodes is None else r[nodes]
-    return float(r.max() / 3.0) if r.size else 0.0
+    return float(np.abs(lap(s)).max() / 3.0)
 
 
 @functools.cache

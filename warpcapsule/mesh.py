@@ -340,10 +340,7 @@ def normal_cosines(x: np.ndarray, tris: np.ndarray) -> np.ndarray:
     """Per triangle, the smallest cosine between its normal and its nodes' (area-weighted) normals
     (NumPy twin of kernels/health.py triangle_health's min_cos)."""
     cr = np.cross(x[tris[:, 1]] - x[tris[:, 0]], x[tris[:, 2]] - x[tris[:, 0]])
-    nodal = np.zeros_like(x)
-    for k in range(3):
-        np.add.at(nodal, tris[:, k], cr)
-    nodal /= np.maximum(np.linalg.norm(nodal, axis=1), 1e-300)[:, None]
+    nodal = geodesic.node_normals(x, tris)
     nt = cr / np.maximum(np.linalg.norm(cr, axis=1), 1e-300)[:, None]
     return np.min([np.einsum("ij,ij->i", nt, nodal[tris[:, k]]) for k in range(3)], axis=0)
 
