@@ -9,11 +9,12 @@ sub-triangles with the density linear on the triangle):
 with q_tk the far field's own sources (kernels/single_layer.py, triangle_sources_fem), so the
 correction removes exactly what the far field added. The candidates come from a BVH query (wp.Mesh
 of each capsule's quadrature triangles, refitted to the current positions; fp32 boxes, fp64
-arithmetic) of the box of half-width radius[b] around the target; a triangle at distance d (from its
-centroid, less its circumradius) of size h (its longest edge) is corrected when d < h, with
-L = ceil(log2(h / d)) levels, 1 <= L <= max_level (the sub-triangles are then no larger than d). Measured
-(scripts/near_gap.py): the same error as with the stricter d < 2 h, sub-triangles <= d / 2 (1.35e-3
-against 1.34e-3 at a tenth of an edge), at a third of the cost.
+arithmetic) of the box of half-width radius[b] around the target; a triangle at distance d (the exact
+point-triangle distance, `point_triangle_distance`: Ericson 2005, Real-Time Collision Detection,
+5.1.5) of size h (its longest edge) is corrected when d < h, with L = ceil(log2(h / d)) levels,
+1 <= L <= max_level (the sub-triangles are then no larger than d). A triangle closer than
+h / 2^max_level gets the top level and is counted in `unresolved` (the top level does not resolve it).
+Measured (scripts/near_gap.py, docs/contact/near_gap.md): the error against the gap and the cost.
 """
 
 import functools
@@ -32,6 +33,47 @@ def build(scalar):
     zero, half, one = scalar(0.0), scalar(0.5), scalar(1.0)
     third = scalar(1.0 / 3.0)
     stokeslet = C.stokeslet
+
+    @wp.func
+    def point_triangle_distance(p: vec3, a: vec3, b: vec3, c: vec3):
+        """|p - q| for q the point of triangle abc nearest p (Voronoi regions of the vertices, edges, face)."""
+        ab = b - a
+        ac = c - a
+        ap = p - a
+        d1 = wp.dot(ab, ap)
+        d2 = wp.dot(ac, ap)
+        q = a
+        done = False
+        if d1 <= zero and d2 <= zero:
+            done = True
+        bp = p - b
+        d3 = wp.dot(ab, bp)
+        d4 = wp.dot(ac, bp)
+        if not done and d3 >= zero and d4 <= d3:
+            q = b
+            done = True
+        vc = d1 * d4 - d3 * d2
+        if not done and vc <= zero and d1 >= zero and d3 <= zero:
+            q = a + ab * (d1 / (d1 - d3))
+            done = True
+        cp = p - c
+        d5 = wp.dot(ab, cp)
+        d6 = wp.dot(ac, cp)
+        if not done and d6 >= zero and d5 <= d6:
+            q = c
+            done = True
+        vb = d5 * d2 - d1 * d6
+        if not done and vb <= zero and d2 >= zero and d6 <= zero:
+            q = a + ac * (d2 / (d2 - d6))
+            done = True
+        va = d3 * d6 - d5 * d4
+        if not done and va <= zero and (d4 - d3) >= zero and (d5 - d6) >= zero:
+            q = b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)))
+            done = True
+        if not done:
+            den = one / (va + vb + vc)
+            q = a + ab * (vb * den) + ac * (vc * den)
+        return wp.length(p - q)
 
     @wp.func
     def sub_rule(p: vec3, x0: vec3, x1: vec3, x2: vec3, f0: vec3, f1: vec3, f2: vec3, w: scalar, n: int):
@@ -76,13 +118,14 @@ def build(scalar):
                    cap_tri_start: wp.array(dtype=int), radius: wp.array(dtype=wp.float32),
                    tris: wp.array2d(dtype=int), tri_weight: wp.array(dtype=scalar), corner: wp.array(dtype=vec3),
                    tri_q: wp.array(dtype=vec3), max_level: int, coef: scalar, u: wp.array(dtype=vec3),
-                   count: wp.array(dtype=int)):
+                   count: wp.array(dtype=int), unresolved: wp.array(dtype=int)):
         i = wp.tid()
         a = node_capsule[i]
         p = x[i]
         pf = wp.vec3f(wp.float32(p[0]), wp.float32(p[1]), wp.float32(p[2]))
         acc = vec3(zero, zero, zero)
         n_near = int(0)
+        n_short = int(0)
         for b in range(meshes.shape[0]):
             if b != a:
                 r = radius[b]
@@ -93,16 +136,16 @@ def build(scalar):
                     x0 = x[tris[t, 0]]
                     x1 = x[tris[t, 1]]
                     x2 = x[tris[t, 2]]
-                    c = (x0 + x1 + x2) * third
-                    rc = wp.max(wp.length(x0 - c), wp.max(wp.length(x1 - c), wp.length(x2 - c)))
                     h = wp.max(wp.length(x1 - x0), wp.max(wp.length(x2 - x1), wp.length(x0 - x2)))
-                    d = wp.max(wp.length(p - c) - rc, scalar(1.0e-3) * h)
+                    d = point_triangle_distance(p, x0, x1, x2)
                     if d < h:
                         L = int(1)
                         n = int(2)
                         while L < max_level and scalar(n) * d < h:
                             L = L + 1
                             n = n * 2
+                        if scalar(n) * d < h:
+                            n_short += 1
                         m0 = (x0 + x1) * half
                         m1 = (x1 + x2) * half
                         m2 = (x2 + x0) * half
@@ -114,12 +157,24 @@ def build(scalar):
                         n_near += 1
         u[i] = u[i] + coef * acc
         count[i] = n_near
+        unresolved[i] = n_short
 
-    return SimpleNamespace(cross_near=cross_near)
+    @wp.kernel(module="unique")
+    def distances(p: wp.array(dtype=vec3), a: wp.array(dtype=vec3), b: wp.array(dtype=vec3), c: wp.array(dtype=vec3),
+                  d: wp.array(dtype=scalar)):
+        i = wp.tid()
+        d[i] = point_triangle_distance(p[i], a[i], b[i], c[i])
+
+    return SimpleNamespace(cross_near=cross_near, distances=distances)
 
 
 def launch_cross_near(k, x, node_capsule, meshes, cap_tri_start, radius, tris, tri_weight, corner, tri_q, max_level,
-                      coef, u, count):
+                      coef, u, count, unresolved):
     wp.launch(k.cross_near, dim=x.shape[0], device=x.device,
               inputs=[x, node_capsule, meshes, cap_tri_start, radius, tris, tri_weight, corner, tri_q, max_level, coef],
-              outputs=[u, count])
+              outputs=[u, count, unresolved])
+
+
+def launch_distances(k, p, a, b, c, d):
+    """d[i] = distance from p[i] to the triangle a[i] b[i] c[i] (the known-answer test's entry)."""
+    wp.launch(k.distances, dim=p.shape[0], device=p.device, inputs=[p, a, b, c], outputs=[d])

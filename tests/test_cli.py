@@ -80,3 +80,16 @@ def test_pyproject_installs_every_package():
     listed = set(tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
     found = {".".join(p.parent.relative_to(root).parts) for p in (root / "warpcapsule").rglob("__init__.py")}
     assert found | {"warpcapsule.kernels"} == listed
+
+
+def test_banner_names_each_capsules_membrane():
+    """The run banner gives one membrane when all capsules share it, else each group of capsules."""
+    from warpcapsule import cli as wcli
+    from warpcapsule import scene as wsc
+
+    s = wsc.load(text='[[capsule]]\ncenter = [0, 0, 0]\n[[capsule]]\ncenter = [3, 0, 0]\n[[capsule]]\ncenter = [6, 0, 0]\n'
+                      '[membrane]\nlaw = "neo-hookean"\nG = 0.05\n')
+    assert wcli.membranes_line(s) == "law neo-hookean, G = 0.05"
+    s = s.replace(**{"capsule.1.membrane.G": 0.2, "capsule.2.membrane.bending": 0.01})
+    assert wcli.membranes_line(s) == ("capsule 0: law neo-hookean, G = 0.05; capsule 1: law neo-hookean, G = 0.2; "
+                                      "capsule 2: law neo-hookean, G = 0.05, bending 0.01")

@@ -44,7 +44,7 @@ def test_a_plain_scene_runs_only_what_it_needs(forces, passes):
     assert isinstance(vel, SOLVES.get("explicit")) and vel.pass_names == passes
 
 
-@pytest.mark.parametrize("name", list(FAR_FIELDS))
+@pytest.mark.parametrize("name", [n for n in FAR_FIELDS if n != "ewald"])  # ewald: the periodic sum (test_ewald.py)
 def test_every_far_field_equals_the_direct_sum(device, name):
     m = make_model(device, **{"capsule.grid": [12, 6]})
     x = sphere_nodes(m)

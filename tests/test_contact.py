@@ -51,6 +51,46 @@ def test_capsules_too_close_stop_with_the_reason(tmp_path):
             assert run.n_frames == 1 and run.gap.shape == (1, 2)
 
 
+def _segment_distance(p, a, b):
+    t = np.clip(np.sum((p - a) * (b - a), 1) / np.sum((b - a) ** 2, 1), 0.0, 1.0)
+    return np.linalg.norm(p - (a + t[:, None] * (b - a)), axis=1)
+
+
+def test_point_triangle_distance(device):
+    """kernels/cross_near.point_triangle_distance against an independent construction: the distance to
+    the plane where the projection falls inside the triangle, else the nearest of the three edges;
+    points in every Voronoi region (near vertices, edges, above the face, in the plane), fp64 to 1e-12."""
+    import warp as wp
+
+    from warpcapsule.kernels import cross_near
+
+    rng = np.random.default_rng(7)
+    n = 4000
+    a, b, c = (rng.normal(size=(n, 3)) for _ in range(3))
+    p = rng.normal(size=(n, 3)) * 1.5
+    p[: n // 8] = (a + b + c)[: n // 8] / 3 + 1e-3 * rng.normal(size=(n // 8, 3))  # close above the face
+    p[n // 8: n // 4] = (0.3 * a + 0.7 * b)[n // 8: n // 4]  # on an edge: distance 0
+    nrm = np.cross(b - a, c - a)
+    nrm /= np.linalg.norm(nrm, axis=1)[:, None]
+    h = np.sum((p - a) * nrm, 1)
+    q = p - h[:, None] * nrm
+    # barycentric coordinates of the projection
+    v0, v1, v2 = b - a, c - a, q - a
+    d00, d01, d11 = np.sum(v0 * v0, 1), np.sum(v0 * v1, 1), np.sum(v1 * v1, 1)
+    d20, d21 = np.sum(v2 * v0, 1), np.sum(v2 * v1, 1)
+    den = d00 * d11 - d01 ** 2
+    s, t = (d11 * d20 - d01 * d21) / den, (d00 * d21 - d01 * d20) / den
+    inside = (s >= 0) & (t >= 0) & (s + t <= 1)
+    ref = np.minimum.reduce([_segment_distance(p, a, b), _segment_distance(p, b, c), _segment_distance(p, c, a)])
+    ref[inside] = np.abs(h[inside])
+    k = cross_near.build(wp.float64)
+    arr = lambda v: wp.array(v, dtype=wp.vec3d, device=device)  # noqa: E731
+    d = wp.zeros(n, dtype=wp.float64, device=device)
+    cross_near.launch_distances(k, arr(p), arr(a), arr(b), arr(c), d)
+    np.testing.assert_allclose(d.numpy(), ref, rtol=1e-12, atol=1e-12)
+    assert inside.sum() > n // 10 and (~inside).sum() > n // 2  # both kinds of region were sampled
+
+
 def test_near_field_between_capsules_is_accurate_and_only_where_needed():
     """The single layer of a smooth density on capsule B at A's nodes (scripts/near_gap.py, coarse
     s = 2 against s = 4 here): at a tenth of an edge the near field between capsules cuts the error
@@ -76,7 +116,7 @@ def test_near_field_between_capsules_is_accurate_and_only_where_needed():
         dens = np.ones((v.model.n_nodes, 3))
         vel.append(v.single_layer(v.model.vectors(v.model.X), dens))
         if c:
-            assert v.cross.outputs["count"].numpy().sum() == 0
+            assert v.cross.outputs["count"].numpy().sum() == 0 and v.cross.outputs["unresolved"].numpy().sum() == 0
     np.testing.assert_array_equal(vel[0], vel[1])
     assert mdl.Model.from_scene(sc.default()).velocity().cross is None
     two = mdl.Model.from_scene(pair(3.0)).velocity()

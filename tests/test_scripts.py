@@ -101,3 +101,18 @@ def test_benchmark_part_c(tmp_path):
     benchmark.main(["--parts", "C", "--small", "--out", str(tmp_path)])
     text = (tmp_path / "benchmark.md").read_text()
     assert "near field between capsules" in text and "far field" in text
+
+
+def test_bending_benchmark_script(tmp_path):
+    """A short run of the benchmark on geodesic s = 1, and its rerun reads the complete file instead of
+    running again."""
+    import bending_benchmark
+
+    args = ["--meshes", "geodesic:1", "--t-end", "0.5", "--out", str(tmp_path)]
+    bending_benchmark.main(args)
+    text = (tmp_path / "bending_benchmark.md").read_text()
+    assert "| geodesic:1 | 0." in text and "completed" in text
+    f = tmp_path / "runs" / "geodesic1.h5"
+    mtime = f.stat().st_mtime_ns
+    bending_benchmark.main(args)
+    assert f.stat().st_mtime_ns == mtime

@@ -91,3 +91,33 @@ def test_discrete_relaxation_with_bending_converges_to_theory():
             err[l].append(np.abs(tt[tt > 0.5 * slow] / slow - 1).max())
     for l in (2, 3):
         assert err[l][1] < {2: 0.1, 3: 0.25}[l] and err[l][0] / err[l][1] > 3.5, (l, err[l])
+
+
+@pytest.mark.parametrize("law", ["seed", "neo-hookean", "skalak"])
+def test_steady_D_with_bending_limits(law):
+    """theory.D_steady_bending: without bending it is D_steady (25 G / 4); bending only lowers it, more
+    at c0 = 0 (F_2 = 24) than at the rest curvature (F_2 = 16), and a stiff membrane goes as 1 / beta."""
+    G = 0.03
+    np.testing.assert_allclose(theory.D_steady_bending(G, law), theory.D_steady(G, law=law), rtol=1e-12)
+    d_rest, d_zero = (theory.D_steady_bending(G, law, bending=0.05, spontaneous_curvature=c) for c in ("rest", 0.0))
+    assert d_zero < d_rest < theory.D_steady(G, law=law)
+    big = [theory.D_steady_bending(G, law, bending=b) for b in (1e3, 2e3)]
+    np.testing.assert_allclose(big[0] / big[1], 2.0, rtol=1e-2)
+
+
+def test_steady_D_with_bending_against_a_run():
+    """A neo-Hookean capsule at G = 0.005 with beta = 0.01 (c0 = "rest") settles (slow l = 2 time 9.9
+    mu a / (E h), i.e. kt 0.05) to the first-order D_xy with bending, 0.02561: measured 0.02892 (12.9 %)
+    on geodesic s = 2 and 0.02607 (1.8 %) on s = 3 (c0 = 0, beta = 0.05: 33 % and 4.4 % against 0.01179);
+    the tolerance is s = 3's with a margin for the O(G^2) terms the theory leaves out."""
+    from warpcapsule import simulation
+    from warpcapsule.model import Model
+
+    G = 0.005
+    scene = sc.from_dict({"capsule": {"mesh": "geodesic", "subdivisions": 3},
+                          "membrane": {"law": "neo-hookean", "G": G, "bending": 0.01},
+                          "time": {"dt": "auto", "integrator": "rk23", "t_end": 0.5}})
+    sim = simulation.Simulation(Model.from_scene(scene))
+    assert sim.run().status == "completed"
+    np.testing.assert_allclose(sim.series("D_xy")[-1], theory.D_steady_bending(G, "neo-hookean", bending=0.01),
+                               rtol=0.03)

@@ -230,6 +230,15 @@ class ParticleStress:
         if nc > 1:  # the particle stress of the set: the stresslets add
             for k in ("Sxy", "N1", "N2"):
                 out[f"{k}_set"] = np.float64(out[k].sum())
+        dom = sim.model.scene.domain
+        if dom.type == "periodic":  # the bulk stress of the box: Sigma^p = (1/V_box) sum_c int x Delta f dS
+            V = float(np.prod(dom.box))
+            m = sim.model.mesh
+            vols = dg.volume_area(x, m.triangles, m.tri_weight, m.capsule_tri_start)[0]
+            out["phi"] = np.float64(np.sum(vols) / V)
+            out["eta_r"] = np.float64(1.0 + SIGMA_S * out["Sxy"].sum() / V)
+            out["N1_bulk"] = np.float64(SIGMA_S * out["N1"].sum() / V)
+            out["N2_bulk"] = np.float64(SIGMA_S * out["N2"].sum() / V)
         return out, {"stresslet": SA, "stresslet_tension": SB}
 
 

@@ -84,14 +84,24 @@ def cmd_run(args) -> int:
     if args.precision == "fp32":
         print("precision fp32: single-precision kernels; see docs/accuracy for the measured error against fp64")
     meshes = ", ".join(sorted({mesh.MESHES.get(c.mesh).label(c) for c in scene.capsules}))
-    bend = f", bending {scene.membrane.bending:g}" if scene.membrane.bending > 0 else ""
     print(f"warpcapsule run {path}: {model.mesh.n_capsules} capsule(s), mesh {meshes} ({model.n_nodes} nodes), "
-          f"law {scene.membrane.law}, G = {scene.membrane.G:g}{bend}, forces {scene.membrane.forces}, "
+          f"{membranes_line(scene)}, forces {scene.membrane.forces}, "
           f"dt = {scene.time.dt}, t_end = {scene.time.t_end:g}, {scene.time.integrator}, device {args.device}, "
           f"{args.precision}")
     s = sim.Simulation(model, path=args.output, progress=not args.quiet, meta={"scene_path": str(path)},
                        overwrite=args.overwrite)
     return _finish(s, args.output)
+
+
+def membranes_line(scene) -> str:
+    """The membranes for the banner: one when every capsule has the same, else each group of capsules."""
+    groups = {}
+    for i, m in enumerate(scene.membranes()):
+        bend = f", bending {m.bending:g}" if m.bending > 0 else ""
+        groups.setdefault(f"law {m.law}, G = {m.G:g}{bend}", []).append(i)
+    if len(groups) == 1:
+        return next(iter(groups))
+    return "; ".join(f"capsule{'s' if len(ix) > 1 else ''} {','.join(map(str, ix))}: {k}" for k, ix in groups.items())
 
 
 def _finish(s, output) -> int:

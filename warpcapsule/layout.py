@@ -51,6 +51,11 @@ DATASETS = {
                                  "of the set)", ("frame",)),
     ("diagnostics", "N1_set"): ("1", "several capsules: the sum of their N1", ("frame",)),
     ("diagnostics", "N2_set"): ("1", "several capsules: the sum of their N2", ("frame",)),
+    ("diagnostics", "eta_r"): ("1", "periodic box, output.stresslet: the relative viscosity 1 + Sigma^p_xy / (mu k), "
+                               "Sigma^p = (1/V_box) sum int x Delta f dS", ("frame",)),
+    ("diagnostics", "N1_bulk"): ("mu k", "periodic box, output.stresslet: Sigma^p_xx - Sigma^p_yy", ("frame",)),
+    ("diagnostics", "N2_bulk"): ("mu k", "periodic box, output.stresslet: Sigma^p_yy - Sigma^p_zz", ("frame",)),
+    ("diagnostics", "phi"): ("1", "periodic box, output.stresslet: the capsules' discrete volume / the box's", ("frame",)),
     ("diagnostics", "min_area_ratio"): ("1", "smallest triangle area / its unstressed area", _FC),
     ("diagnostics", "min_normal_cos"): ("1", "smallest cosine between a triangle's normal and its nodes' "
                                         "normals (< 0: folded)", _FC),

@@ -376,6 +376,8 @@ def check_geometry(scene, mesh):
             raise SceneError(f"{tag}.{what}: the unstressed mesh does not resolve this shape (a triangle's normal is "
                              f"{ang:.0f} degrees from its nodes' normals; checks.normal_angle = "
                              f"{scene.checks.normal_angle:g}): use a finer {tag}.grid or a smoother shape")
+    if scene.domain.type == "periodic":
+        _check_box(scene, mesh)
     if nc == 1:
         return
     cells = mesh.cells
@@ -392,6 +394,19 @@ def check_geometry(scene, mesh):
             if near.any() and (solid_angle_winding(pts[near], mesh.X, cells[cell_cap == j]) > 0.5).any():
                 raise SceneError(f"{capsule_tag(i, nc)}.center = {list(scene.capsules[i].center)!r}: capsule {i} "
                                  f"overlaps capsule {j} (centre {list(scene.capsules[j].center)!r}); move them apart")
+
+
+def _check_box(scene, mesh):
+    """A capsule in a periodic box must not reach its own images: its extent across each pair of faces of
+    the (unsheared) box below the box's width there, less checks.gap of its mean edge."""
+    box = np.asarray(scene.domain.box, float)
+    for c in range(mesh.n_capsules):
+        X = mesh.X[mesh.capsule_node_start[c]:mesh.capsule_node_start[c + 1]]
+        ext = X.max(axis=0) - X.min(axis=0)
+        if np.any(ext >= box):
+            i = int(np.argmax(ext / box))
+            raise SceneError(f"domain.box = {list(scene.domain.box)!r}: capsule {c} spans {ext[i]:.3g} a along "
+                             f"{'xyz'[i]}, as much as the box; a larger box keeps it clear of its periodic images")
 
 
 def build_mesh(scene, force: bool = False) -> gridmod.Mesh:

@@ -13,6 +13,7 @@ one component reads belong to that component (components/*.py).
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -66,6 +67,17 @@ class Flow:
 
     def breakpoints(self) -> list:
         return [t0 for t0, _ in self.schedule if t0 > 0]
+
+    def strain(self, t: float) -> float:
+        """The accumulated strain int_0^t k(s)/k ds of the schedule (the periodic box's shear)."""
+        pts = sorted(self.schedule)
+        total = 0.0
+        for i, (t0, r) in enumerate(pts):
+            t1 = pts[i + 1][0] if i + 1 < len(pts) else math.inf
+            if t <= t0:
+                break
+            total += r * (min(t, t1) - t0)
+        return total
 
     def gradient(self, rate: float) -> np.ndarray:
         """The velocity gradient of simple shear at shear rate `rate` (host, 3 x 3)."""

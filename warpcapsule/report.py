@@ -44,8 +44,9 @@ def write_report(path, out=None) -> list:
     t = run.t
     written = []
     sphere = all(c.shape == "sphere" for c in scene.capsules)
-    G = scene.membrane.G
-    law = scene.membrane.law
+    mem = scene.membrane_of(0)  # the curves are capsule 0's; so are the theory lines, from its own membrane
+    G, law, C, pre = mem.G, mem.law, mem.C, mem.prestress
+    bent = mem.bending > 0
     one = np.ndim(run.D_xy) == 1
 
     def col(a):
@@ -56,7 +57,11 @@ def write_report(path, out=None) -> list:
     ax[1].plot(t, col(run.theta) / np.pi)
     if sphere and len(t) > 1:
         tt = np.linspace(0, t[-1], 200)
-        ax[0].plot(tt, theory.D_theory(tt, G, law=law, C=scene.membrane.C), "k:", label="linear theory")
+        if not bent:
+            ax[0].plot(tt, theory.D_theory(tt, G, law=law, C=C, prestress=pre), "k:", label="linear theory")
+        elif pre == 0 and mem.spontaneous_curvature in ("rest", 0.0):  # what theory.D_steady_bending covers
+            ax[0].axhline(theory.D_steady_bending(G, law, C, mem.bending, mem.spontaneous_curvature), color="k", ls=":",
+                          lw=0.8, label="first-order steady D with bending")
         ax[1].axhline(0.25, color="k", ls=":", lw=0.8)
     ax[0].set_xlabel("kt")
     ax[0].set_ylabel("D_xy")
@@ -122,9 +127,9 @@ def write_report(path, out=None) -> list:
             a.plot(t, col(run.diagnostics[k]))
             a.set_xlabel("kt")
             a.set_ylabel(f"{k} / Sigma^S_xy")
-        if sphere:
+        if sphere and not bent and pre == 0:
             tt = np.linspace(0, t[-1], 200)
-            ax[0].plot(tt, theory.stresslet_theory(tt, G, law=law, C=scene.membrane.C), "k:", label="first-order theory")
+            ax[0].plot(tt, theory.stresslet_theory(tt, G, law=law, C=C), "k:", label="first-order theory")
             ax[0].legend(fontsize=7)
             ax[1].axhline(14.86 * G, color="k", ls=":", lw=0.8, label="14.86 G (second order)")
             ax[1].legend(fontsize=7)

@@ -97,6 +97,7 @@ class Scene:
     numerics: Any
     checks: Any
     output: Any
+    domain: Any
     source: str = ""
 
     @property
@@ -120,7 +121,7 @@ class Scene:
             d["capsule"] = caps[0]
         else:
             d["capsule"] = caps
-        for name in ("membrane", "flow", "time", "numerics", "checks", "output"):
+        for name in ("membrane", "flow", "domain", "time", "numerics", "checks", "output"):
             d[name] = getattr(self, name).as_dict()
         return d
 
@@ -249,7 +250,8 @@ def from_dict(d: dict, source: str = "") -> Scene:
             raise SceneError(f'{tag}.profile: only allowed with shape = "table"')
         if c.shape == "sphere" and c.aspect != 1.0:
             raise SceneError(f'{tag}.aspect = {c.aspect!r}: only allowed with shape = "spheroid"')
-    sc = {n: _section(n, d.get(n)) for n in ("membrane", "flow", "time", "numerics", "checks", "output")}
+    sc = {n: _section(n, d.get(n)) for n in ("membrane", "flow", "domain", "time", "numerics", "checks", "output")}
+    _check_domain(sc, nc)
     from . import stepper  # the integrator registry
 
     if sc["time"].integrator not in stepper.INTEGRATORS:
@@ -288,6 +290,23 @@ def from_dict(d: dict, source: str = "") -> Scene:
                              f"({mesh}, G = {mb.G:g}, {mb.law}, {t.integrator}{bend}; steps above it "
                              f'grow grid-scale modes); use time.dt <= {lim:.3g}, dt = "auto", or time.check_dt = false')
     return scene
+
+
+def _check_domain(sc: dict, n_capsules: int):
+    dom, num = sc["domain"], sc["numerics"]
+    if dom.type != "periodic":
+        if num.far_field == "ewald":
+            raise SceneError('numerics.far_field = "ewald": the periodic sum; only with domain.type = "periodic"')
+        return
+    if num.far_field not in ("auto", "ewald"):
+        raise SceneError(f'numerics.far_field = {num.far_field!r}: domain.type = "periodic" sums the single layer by '
+                         'Ewald\'s method; use "auto" (or "ewald")')
+    if n_capsules > 1:
+        raise SceneError(f'domain.type = "periodic": {n_capsules} capsules; one capsule per box for now (the gap, the '
+                         "near field and the contact between capsules do not include the periodic images yet)")
+    if sc["membrane"].forces != "energy":
+        raise SceneError('domain.type = "periodic": needs membrane.forces = "energy" (the Ewald far field sums the '
+                         "energy scheme's point sources)")
 
 
 def _parse_value(text: str):

@@ -139,6 +139,20 @@ def _vec3(v):
     return None
 
 
+def _box(v):
+    if len(v) != 3 or not all(_number(k) for k in v):
+        return "must be [Lx, Ly, Lz], three finite numbers (units a)"
+    if min(v) <= 0 or max(v) > 1e4:
+        return "must be [Lx, Ly, Lz] with every side in (0, 1e4] (units a)"
+    return None
+
+
+def _ewald_rc(v):
+    if isinstance(v, str):
+        return None if v == "auto" else 'must be "auto" or a number > 0 (units a)'
+    return None if _number(v) and v > 0 else 'must be "auto" or a number > 0 (units a)'
+
+
 def _schedule(v):
     if not isinstance(v, list) or not v:
         return "must be a list of [t, rate] pairs"
@@ -200,6 +214,17 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "schedule": Key([[0.0, 1.0]], list, "shear rate k(t)/k as [[t0, r0], [t1, r1], ...], piecewise constant",
                         check=_schedule),
     },
+    "domain": {
+        "type": Key("unbounded", str, 'the fluid: "unbounded" (the seed\'s) or "periodic", a triply periodic box sheared '
+                    "with the flow (Lees-Edwards), the single layer summed by Ewald's method (needs the `periodic` "
+                    "extra, FINUFFT)", ("unbounded", "periodic")),
+        "box": Key([8.0, 8.0, 8.0], list, "periodic: the box [Lx, Ly, Lz] (units a); y is the gradient direction",
+                   check=_box),
+        "ewald_tol": Key(1e-8, NUM, "periodic: the Ewald sum's relative truncation error (sets the splitting, the "
+                         "cutoff's error and the Fourier grid)", check=_between(1e-14, 1e-2)),
+        "ewald_rc": Key("auto", (str, int, float), 'periodic: the real-space cutoff (units a), or "auto" (about 60 '
+                        "sources within it, at most half the box's smallest width)", check=_ewald_rc),
+    },
     "time": {
         "dt": Key("auto", (int, float, str), 'time step k dt, or "auto": adaptive (embedded error estimate, '
                   'capped at the explicit stability estimate)', check=_dt),
@@ -226,7 +251,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "volume_correction": Key("auto", str, "project the velocity on dV/dt = 0 per capsule (auto: on for energy "
                                  "forces, off for the seed's)", ("auto", "on", "off")),
         "far_field": Key("auto", str, 'the all-pairs single-layer sum: "direct" (a loop per target), "tiled" (shared-memory '
-                         'tiles, split sources: the GPU\'s) or "auto" (tiled on a GPU, direct on the CPU)',
+                         'tiles, split sources: the GPU\'s), "ewald" (the periodic box\'s) or "auto" (ewald in a '
+                         'periodic box, else tiled on a GPU, direct on the CPU)',
                          ("auto",) + FAR_FIELDS.names()),
         "bending_step": Key("stabilized", str, 'bending: "stabilized" (each stage velocity filtered by a linear solve '
                             "that damps the stiff bending modes, so the step is the in-plane forces' one) or "

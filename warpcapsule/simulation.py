@@ -101,6 +101,8 @@ class Simulation:
         self.state = State.initial(model) if state is None else state
         self.tableau = stp.INTEGRATORS[sc.time.integrator]
         self.stepper = stp.Stepper(self.tableau, model, stabilizer=self.velocity.stabilizer(sc.time.integrator))
+        if self.velocity.timed:  # a periodic box: each stage's lattice at its own strain
+            self.stepper.on_stage = lambda tau: self.velocity.set_time(self.state.t + tau)
         self.x_new = model.zeros(model.types.vec3, model.n_nodes)
         self.k_adv = advect.build(model.scalar)
         self.diag = dg.Diagnostics(model)
@@ -115,6 +117,7 @@ class Simulation:
         # fixed steps on a GPU replay a captured CUDA graph (one per step size; the flow is a device parameter)
         use_graph = (wp.get_device(model.device).is_cuda and sc.numerics.cuda_graph
                      and self.stepper.stabilizer is None  # the stabilizer's solve checks its residual on the host
+                     and not self.velocity.timed  # the Ewald sum's Fourier part runs on the host
                      and getattr(self.velocity, "cross", None) is None  # the BVH refit is a host call
                      and getattr(self.velocity.forces, "repulsion", None) is None)
         self._graphs = {} if use_graph else None
@@ -138,6 +141,7 @@ class Simulation:
     def _frame(self):
         st = self.state
         self.model.flow.set_time(st.t)
+        self.velocity.set_time(st.t)
         self.velocity(st.x, st.u)
         x = st.host_x()
         u = st.u.numpy().astype(np.float64)

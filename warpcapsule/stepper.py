@@ -72,6 +72,7 @@ class Stepper:
     def __init__(self, tableau: Tableau, model, stabilizer=None):
         self.tableau = tableau
         self.stabilizer = stabilizer  # apply(x, u, dt): the stiff bending modes' stage filter, or None
+        self.on_stage = None  # on_stage(c_i dt) before stage i: what depends on the stage time (a periodic box)
         vec3, n = model.types.vec3, model.n_nodes
         self.k = [model.zeros(vec3, n) for _ in range(tableau.stages)]
         self.tmp = model.zeros(vec3, n)
@@ -91,6 +92,8 @@ class Stepper:
                 for j in range(1, i):
                     if tb.a[i][j] != 0.0:
                         advect.launch_accumulate(self.kern, xs, s(dt * tb.a[i][j]), k[j])
+            if self.on_stage is not None:
+                self.on_stage(dt * tb.c[i])
             f(xs, k[i])
             if self.stabilizer is not None:
                 self.stabilizer.apply(xs, k[i], dt)

@@ -152,6 +152,19 @@ def mode_stiffness(l: int, law: str = "seed", C: float = 1.0, bending: float = 0
                      [2.0 * (a2 + a3), -(a2 * L + 2.0 * a3 * (L - 1))]])
 
 
+def D_steady_bending(G: float, law: str = "seed", C: float = 1.0, bending: float = 0.0,
+                     spontaneous_curvature="rest") -> float:
+    """First-order steady D_xy with bending (lambda = 1, no prestress): the l = 2 response to the shear's
+    strain. On the unit sphere the strain rate E (E_xy = k / 2) gives the surface velocity
+    u = Y n + (1/2) grad_s Y with Y = x . E . x / k; the steady shape xi = -(M S)^-1 u (mobility M,
+    stiffness S above, time in mu a / (E h), so k = G) is r = 1 + G zeta Y, and in the xy plane Y
+    ranges over +-1/2, so D = G zeta / 2. Without bending this is D_steady (25 G / 4 for every law
+    here; tests/test_theory_bending.py)."""
+    A = mode_mobility(2) @ mode_stiffness(2, law, C, bending, spontaneous_curvature)
+    zeta = -np.linalg.solve(A, np.array([1.0, 0.5]))[0]
+    return float(0.5 * G * zeta)
+
+
 def mode_relaxation_times(l: int, law: str = "seed", C: float = 1.0, bending: float = 0.0,
                           spontaneous_curvature="rest") -> tuple:
     """The two relaxation times of the degree-l shape modes (slow first), units mu a / (E h); lambda = 1."""

@@ -4,8 +4,10 @@ triangles of other capsules within one of their element sizes, found by a BVH qu
 (no host round trip and no neighbour lists to overflow: the query is the list). A scene with one
 capsule, or numerics.cross_near = false, builds none of this.
 
-Outputs: count (n,) int, the triangles of other capsules each node corrected for at the last
-evaluation (a diagnostic of how close the capsules are in element sizes).
+Outputs (per node, at the last evaluation): count, the triangles of other capsules the node
+corrected for (how close the capsules are in element sizes); unresolved, those of them closer than
+h / 2^max_level, which even the top level does not resolve (zero while the gap check holds:
+checks.gap = 0.1 of an edge is above 1/16).
 """
 
 from __future__ import annotations
@@ -39,13 +41,14 @@ class CrossNear(Component):
                           np.linalg.norm(X[t[:, 0]] - X[t[:, 2]], axis=1)], 1).max(1)
         cap = np.searchsorted(mesh.capsule_tri_start, np.arange(t.shape[0]), side="right") - 1
         hmax = np.array([edges[cap == c].max() for c in range(mesh.n_capsules)])
-        # candidates: boxes of half-width 4 h_max. A triangle passing the kernel's test d < h lies within
-        # about 5/3 of its current h of the node, so this holds while no triangle stretches beyond 2.4
-        # times the capsule's longest rest edge (review finding: 2 h_max missed stretched ones)
-        self.stretch_limit = 4.0 / (5.0 / 3.0)
+        # candidates: boxes of half-width 4 h_max. A triangle passing the kernel's test d < h (d the exact
+        # distance) has a point within h of the node, so the box holds it while no triangle's longest
+        # edge stretches beyond 4 times the capsule's longest rest edge (review finding: 2 h_max with the
+        # earlier centroid estimate missed stretched ones)
         self.radius = wp.array((4.0 * hmax).astype(np.float32), dtype=wp.float32, device=model.device)
         self.cap_tri_start = model.ints(mesh.capsule_tri_start)
         self._zeros("count", wp.int32, model.n_nodes)
+        self._zeros("unresolved", wp.int32, model.n_nodes)
 
     def evaluate(self, x, coef, u):
         """u += coef x (refined - regular) for every node near another capsule's triangles."""
@@ -53,4 +56,4 @@ class CrossNear(Component):
         A, o = self.model.arrays, self.forces.outputs
         cross_near.launch_cross_near(self.k, x, A["node_capsule"], self.bvh.ids, self.cap_tri_start, self.radius,
                                      A["tris"], A["tri_weight"], o["corner"], o["tri_q"], self.max_level, coef, u,
-                                     self.outputs["count"])
+                                     self.outputs["count"], self.outputs["unresolved"])

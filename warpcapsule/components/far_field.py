@@ -5,7 +5,9 @@ kernels/single_layer.py).
   direct   one thread per target, a loop over the sources (kernels/far_field.py `all_pairs`)
   tiled    shared-memory tiles of sources, the sources split over thread groups when targets are
            few, partial sums added in a fixed order (`build_tiled`): the GPU's
-  ("auto": tiled on a GPU, direct on the CPU.)
+  ewald    domain.type = "periodic": the periodic Stokeslet on the sheared lattice by Ewald's method
+           (warpcapsule/ewald.py: real space by HashGrid on the device, Fourier space by FINUFFT)
+  ("auto": ewald in a periodic box; else tiled on a GPU, direct on the CPU.)
 
 Both first gather one source per unique edge of the quadrature triangles (`edge_sources`: position
 at the midpoint, strength the sum of the triangle sides' tri_q). Outputs (ns edges, n nodes):
@@ -31,6 +33,8 @@ def far_field_name(scene, device: str) -> str:
     """The far field a scene runs on a device (numerics.far_field, with "auto" resolved)."""
     name = scene.numerics.far_field
     if name == "auto":
+        if scene.domain.type == "periodic":
+            return "ewald"
         return "tiled" if wp.get_device(device).is_cuda else "direct"
     return name
 
@@ -80,3 +84,33 @@ class TiledFarField(_FarField):
 
     def sum(self, targets, src_x, src_q, far):
         self.plan(targets, src_x, src_q, far)
+
+
+@FAR_FIELDS.register
+class EwaldFarField(_FarField):
+    """The periodic far field (issue 17): far = sum_s S_per(x_i - x_s) . q_s on the lattice of the box at
+    the accumulated strain (Flow.strain at the time `set_time` gives: the stepper sets each stage's).
+    `ewald`: the warpcapsule.ewald.Ewald sum (its `count`: real-space pairs per node)."""
+
+    name = "ewald"
+    passes = ("edge_sources", "wrap", "real_space", "nufft")
+
+    def __init__(self, model):
+        super().__init__(model)
+        from ..ewald import Ewald
+
+        d = model.scene.domain
+        if d.type != "periodic":
+            raise ValueError('the ewald far field is the periodic box\'s: domain.type = "periodic"')
+        rc = None if d.ewald_rc == "auto" else float(d.ewald_rc)
+        self.ewald = Ewald(model.device, model.scalar, model.n_nodes, self.n_src, d.box, tol=d.ewald_tol, rc=rc)
+        self.strain = 0.0
+
+    def set_time(self, t: float):
+        s = self.model.flow.strain(t)
+        if s != self.strain:
+            self.ewald.set_strain(s)
+            self.strain = s
+
+    def sum(self, targets, src_x, src_q, far):
+        self.ewald.evaluate(targets, src_x, src_q, far)

@@ -73,6 +73,15 @@ class ExplicitSolve(Component):
             self.constraint.project(x, u)
         return u
 
+    @property
+    def timed(self) -> bool:
+        """Whether an evaluation depends on the time itself (the periodic box's lattice moves with the strain)."""
+        return hasattr(self.far, "set_time")
+
+    def set_time(self, t: float):
+        if self.timed:
+            self.far.set_time(t)
+
     def stabilizer(self, integrator: str):
         """The stage filter of stiff bending (BendingStep) when the scene has bending and
         numerics.bending_step = "stabilized", else None."""

@@ -1,0 +1,251 @@
+"""The periodic Stokeslet by Ewald splitting (warpcapsule/ewald.py, kernels/ewald.py; issue 17):
+Hasimoto's constant for a cubic lattice of point forces, the sum against an independent dense
+evaluation (direct image sum of the real-space part, direct sum over wave vectors), its independence
+of the splitting parameter, the sheared lattice's periodicity in the strain, and the mobility of a
+sphere in a cubic array (Hasimoto 1959; Zick & Homsy 1982)."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.special import erfc
+
+pytest.importorskip("finufft")
+import warp as wp  # noqa: E402
+
+from warpcapsule.ewald import Ewald, Lattice  # noqa: E402
+
+HASIMOTO = 2.837297  # U / U_0 = 1 - 2.837297 a / L + 4.18879 (a / L)^3 - 27.4 (a / L)^6 (simple cubic)
+
+
+def arr(v, device):
+    return wp.array(np.asarray(v, np.float64), dtype=wp.vec3d, device=device)
+
+
+def ewald_sum(xt, xs, q, box, device, strain=0.0, **kw):
+    e = Ewald(device, wp.float64, len(xt), len(xs), box, strain=strain, **kw)
+    out = wp.zeros(len(xt), dtype=wp.vec3d, device=device)
+    e.evaluate(arr(xt, device), arr(xs, device), arr(q, device), out)
+    return out.numpy(), e
+
+
+def dense_reference(xt, xs, q, lat, xi, n_img=3, n_k=12):
+    """sum_j S_per(x_i - y_j) . q_j by direct sums: S^R over the images |n_c| <= n_img and S^F over the
+    wave vectors |n_c| <= n_k (numpy, independent of the kernels; xi small enough that both converge)."""
+    r = np.arange(-n_img, n_img + 1)
+    N = np.stack(np.meshgrid(r, r, r, indexing="ij"), -1).reshape(-1, 3) @ lat.A
+    u = np.zeros((len(xt), 3))
+    for j in range(len(xs)):
+        d = (xt - xs[j])[:, None, :] + N[None]  # (targets, images, 3)
+        R = np.linalg.norm(d, axis=-1)
+        R[R == 0] = np.inf
+        a = erfc(xi * R) / R
+        b = 2 * xi / math.sqrt(math.pi) * np.exp(-(xi * R) ** 2)
+        dq = np.sum(d * q[j], -1)
+        u += np.sum((a - b)[..., None] * q[j] + ((a + b) * dq / R ** 2)[..., None] * d, 1)
+    m = np.arange(-n_k, n_k + 1)
+    n = np.stack(np.meshgrid(m, m, m, indexing="ij"), -1).reshape(-1, 3)
+    n = n[np.any(n != 0, 1)]
+    k = 2 * math.pi * n @ lat.B
+    k2 = np.sum(k * k, 1)
+    fac = 8 * math.pi * (1 / k2 + 0.25 / xi ** 2) * np.exp(-0.25 * k2 / xi ** 2) / lat.volume
+    S = np.exp(-1j * (xs @ k.T)).T @ q  # (modes, 3): sum_j q_j e^{-i k.y_j}
+    S_perp = S - k * (np.sum(k * S, 1) / k2)[:, None]
+    u += np.real(np.exp(1j * (xt @ k.T)) @ (fac[:, None] * S_perp))
+    same = np.linalg.norm(xt[:, None] - xs[None], axis=-1) == 0  # a source on a target: its smooth part only
+    u -= 4 * xi / math.sqrt(math.pi) * same.astype(float) @ q
+    return u
+
+
+def test_hasimoto_constant(device):
+    """One point force per cubic cell of side L: the images' velocity at the force is
+    -(4/3) 2.837297 / L times it (8 pi mu units), for two cutoffs (two splitting parameters)."""
+    for L in (1.0, 3.0):
+        for rc in (0.3 * L, 0.5 * L):
+            u, e = ewald_sum(np.zeros((1, 3)), np.zeros((1, 3)), np.array([[0.3, -1.0, 0.5]]), (L, L, L), device,
+                             tol=1e-11, rc=rc)
+            u = u[0] - e.self_term() * np.array([0.3, -1.0, 0.5])
+            np.testing.assert_allclose(u, -(4 / 3) * HASIMOTO / L * np.array([0.3, -1.0, 0.5]), rtol=2e-7)
+
+
+@pytest.mark.parametrize("strain", [0.0, 0.37])
+def test_against_dense_sums_and_independent_of_the_split(device, strain):
+    """Random sources of zero net force in a sheared box: the kernel's sum (real space by HashGrid,
+    Fourier space by NUFFT) against the dense numpy sums, and at two cutoffs against each other."""
+    rng = np.random.default_rng(3)
+    box = (2.0, 1.6, 1.8)
+    lat = Lattice.at_strain(box, strain)
+    xs = rng.uniform(-1.0, 3.0, (40, 3))  # unwrapped: the sum is periodic
+    q = rng.normal(size=(40, 3))
+    q -= q.mean(0)
+    xt = np.concatenate([rng.uniform(-1.0, 3.0, (30, 3)), xs[:5]])
+    u1, e1 = ewald_sum(xt, xs, q, box, device, strain=strain, tol=1e-12, rc=0.6)
+    u2, e2 = ewald_sum(xt, xs, q, box, device, strain=strain, tol=1e-12, rc=0.78)
+    assert e1.count.numpy().sum() > 0 and e1.shifts.shape[0] >= 27
+    u1[30:] -= e1.self_term() * q[:5]  # the targets on sources: the smooth part of S_per there
+    u2[30:] -= e2.self_term() * q[:5]
+    np.testing.assert_allclose(u1, u2, atol=1e-9 * np.abs(u1).max())
+    ref = dense_reference(xt, xs, q, lat, xi=1.8)
+    np.testing.assert_allclose(u1, ref, atol=1e-9 * np.abs(ref).max())
+
+
+def test_sheared_lattice_is_periodic_in_the_strain(device):
+    """The lattice at strain gamma + Lx / Ly is the lattice at gamma; at gamma = 0 the unsheared one."""
+    rng = np.random.default_rng(5)
+    box = (2.0, 1.5, 1.7)
+    xs, xt = rng.uniform(0, 2, (25, 3)), rng.uniform(0, 2, (20, 3))
+    q = rng.normal(size=(25, 3))
+    q -= q.mean(0)
+    g = 0.3
+    a, _ = ewald_sum(xt, xs, q, box, device, strain=g, tol=1e-11, rc=0.7)
+    b, _ = ewald_sum(xt, xs, q, box, device, strain=g + box[0] / box[1], tol=1e-11, rc=0.7)
+    c, _ = ewald_sum(xt, xs, q, box, device, strain=g - 2 * box[0] / box[1], tol=1e-11, rc=0.7)
+    np.testing.assert_allclose(b, a, atol=1e-10 * np.abs(a).max())
+    np.testing.assert_allclose(c, a, atol=1e-10 * np.abs(a).max())
+    assert abs(Lattice.at_strain(box, g + box[0] / box[1]).offset - g * box[1]) < 1e-12
+    assert Lattice.at_strain(box, 0.0).offset == 0.0
+
+
+def test_tolerance_sets_the_error(device):
+    """The error against a tight reference falls with the tolerance, and stays near it."""
+    rng = np.random.default_rng(11)
+    box = (2.0, 2.0, 2.0)
+    xs, xt = rng.uniform(0, 2, (60, 3)), rng.uniform(0, 2, (40, 3))
+    q = rng.normal(size=(60, 3))
+    q -= q.mean(0)
+    ref, _ = ewald_sum(xt, xs, q, box, device, tol=1e-13, rc=0.9)
+    for tol in (1e-4, 1e-6, 1e-8):
+        u, _ = ewald_sum(xt, xs, q, box, device, tol=tol, rc=0.5)
+        err = np.abs(u - ref).max() / np.abs(ref).max()
+        assert err < 30 * tol, (tol, err)
+
+
+def periodic_scene(L, s=3, **sections):
+    from warpcapsule import scene as sc
+
+    d = {"capsule": {"mesh": "geodesic", "subdivisions": s}, "membrane": {"law": "neo-hookean", "G": 0.1},
+         "domain": {"type": "periodic", "box": list(L) if np.ndim(L) else [L, L, L]},
+         "time": {"dt": 0.01, "integrator": "rk2", "check_dt": False}}
+    for k, v in sections.items():
+        d.setdefault(k, {}).update(v)
+    return sc.from_dict(d)
+
+
+def mean_velocity_of_uniform_traction(scene):
+    from warpcapsule import model as mdl
+
+    m = mdl.Model.from_scene(scene)
+    v = m.velocity()
+    dens = np.zeros((m.n_nodes, 3))
+    dens[:, 0] = 1.0
+    u = v.single_layer(m.vectors(m.X), dens)
+    return u[:, 0].mean() / (16 * math.pi / 3), v  # free space: U = F / (6 pi mu a) = (2/3) f a
+
+
+def test_sphere_in_a_cubic_array():
+    """Uniform traction on a unit sphere (geodesic s = 3) in a cubic box of side L: the node-mean
+    velocity's change from free space against Hasimoto's series -2.837297/L + 4.18879/L^3 - 27.4/L^6
+    (the mobility of a sphere in a simple cubic array, Zick & Homsy 1982). Measured: -2.1e-4 at L = 8
+    and 12 on s = 3, -2.1e-4 / -8.9e-4 / -4.7e-5 at L = 12 on s = 2, 3, 4 (the mesh's error, order 2)."""
+    from warpcapsule import scene as sc
+
+    free, _ = mean_velocity_of_uniform_traction(sc.from_dict({"capsule": {"mesh": "geodesic", "subdivisions": 3},
+                                                              "membrane": {"law": "neo-hookean"}}))
+    for L in (8.0, 12.0):
+        per, v = mean_velocity_of_uniform_traction(periodic_scene(L, domain={"ewald_tol": 1e-9}))
+        assert v.far.name == "ewald" and "nufft" in v.pass_names
+        series = -HASIMOTO / L + 4.18879 / L ** 3 - 27.4 / L ** 6
+        assert abs(per - free - series) < 4e-4, (L, per - free, series)
+
+
+def test_periodic_sum_is_translation_invariant():
+    """The same capsule and density centred anywhere, across the box's faces or a lattice vector away
+    (coordinates are kept unwrapped), gives the same velocities."""
+    ref = None
+    for c in ([0.0, 0.0, 0.0], [2.7, 3.0, -2.9], [12.0, -6.0, 6.0]):
+        u = None
+        from warpcapsule import model as mdl
+
+        m = mdl.Model.from_scene(periodic_scene(6.0, s=2, capsule={"center": c}))
+        v = m.velocity()
+        y = m.X - np.asarray(c)
+        dens = np.stack([1 + 0.5 * y[:, 2], 0.3 * y[:, 0], -y[:, 1]], 1)
+        u = v.single_layer(m.vectors(m.X), dens)
+        if ref is None:
+            ref = u
+        else:
+            np.testing.assert_allclose(u, ref, atol=1e-9 * np.abs(ref).max())
+
+
+def test_periodic_scene_checks():
+    from warpcapsule import scene as sc
+    from warpcapsule.errors import SceneError
+    from warpcapsule.model import Model
+
+    with pytest.raises(SceneError, match="domain.type = \"periodic\": 2 capsules"):
+        sc.from_dict({"capsule": [{"center": [0, 0, 0]}, {"center": [3, 0, 0]}], "domain": {"type": "periodic"}})
+    with pytest.raises(SceneError, match="numerics.far_field = 'direct'"):
+        periodic_scene(8.0, numerics={"far_field": "direct"})
+    with pytest.raises(SceneError, match="only with domain.type"):
+        sc.from_dict({"numerics": {"far_field": "ewald"}})
+    with pytest.raises(SceneError, match="domain.box"):
+        sc.from_dict({"domain": {"type": "periodic", "box": [8, 0, 8]}})
+    with pytest.raises(SceneError, match="domain.type"):
+        sc.from_dict({"domain": {"type": "lattice"}})
+    with pytest.raises(SceneError, match="spans"):
+        Model.from_scene(periodic_scene([8.0, 1.9, 8.0]))
+
+
+def test_missing_finufft_is_named(monkeypatch):
+    import builtins
+
+    from warpcapsule import ewald
+    from warpcapsule.errors import SceneError
+
+    real = builtins.__import__
+
+    def fake(name, *a, **k):
+        if name == "finufft":
+            raise ImportError(name)
+        return real(name, *a, **k)
+
+    monkeypatch.setattr(builtins, "__import__", fake)
+    with pytest.raises(SceneError, match=r"warpcapsule\[periodic\]"):
+        ewald._finufft()
+
+
+def test_strain_of_a_schedule():
+    from warpcapsule import scene as sc
+    from warpcapsule.model import Model
+
+    m = Model.from_scene(sc.from_dict({"flow": {"schedule": [[0.0, 1.0], [1.0, 0.0], [2.0, -0.5]]}}))
+    np.testing.assert_allclose([m.flow.strain(t) for t in (0.0, 0.5, 1.0, 1.7, 2.0, 3.0)],
+                               [0.0, 0.5, 1.0, 1.0, 1.0, 0.5], atol=1e-15)
+
+
+def test_dilute_box_runs_like_the_unbounded_capsule(tmp_path):
+    """A capsule alone in a large sheared box (L = 10, phi = 0.004) deforms as in free space to 1 %
+    (the images' effect is O(phi)), the lattice follows the strain stage by stage, and the bulk stress
+    is reported: eta_r - 1 = Sigma_xy / V_box from the capsule's own stresslet."""
+    from warpcapsule import output
+    from warpcapsule import scene as sc
+    from warpcapsule import simulation
+    from warpcapsule.model import Model
+
+    base = {"capsule": {"mesh": "geodesic", "subdivisions": 2}, "membrane": {"law": "neo-hookean", "G": 0.1},
+            "time": {"dt": 0.02, "integrator": "rk2", "t_end": 0.6, "check_dt": False},
+            "output": {"interval": 0.2, "stresslet": True}}
+    runs = {}
+    for name, dom in (("free", {}), ("box", {"type": "periodic", "box": [10.0, 10.0, 10.0]})):
+        s = simulation.Simulation(Model.from_scene(sc.from_dict({**base, "domain": dom})), path=tmp_path / f"{name}.h5")
+        assert s.run().status == "completed"
+        runs[name] = output.read_run(tmp_path / f"{name}.h5")
+        if name == "box":
+            assert abs(s.velocity.far.strain - 0.6) < 1e-12 and s._graphs is None
+    D = {k: np.asarray(r.D_xy) for k, r in runs.items()}
+    np.testing.assert_allclose(D["box"], D["free"], rtol=1e-2, atol=1e-4)
+    dg = runs["box"].diagnostics
+    assert "eta_r" in dg and "eta_r" not in runs["free"].diagnostics
+    sxy = np.asarray(dg["Sxy"])
+    np.testing.assert_allclose(dg["eta_r"] - 1.0, (10.0 / 3.0) * math.pi * sxy / 1000.0, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(dg["phi"], 4 * math.pi / 3 / 1000.0, rtol=2e-2)
