@@ -11,6 +11,14 @@ is known to about 1e-7 a.
   repulsion_forces  the optional short-range repulsion (numerics.repulsion, off by default): per node
                   and other capsule within delta, strength A_i (delta - d) / delta^2 along the unit
                   vector from the closest point of that capsule's surface (not from the seed)
+  capsule_sums, capsule_centroids, capsule_radii   each capsule's node centroid and the largest node
+                  distance from it (the periodic images' bounds)
+
+Periodic box (issue 17): the other capsules are also met as their images, and a capsule as its own
+(image_n: the lattice vector n of the image of capsule b's centre nearest the node, plus one of the
+27 offsets m; the image is the capsule shifted by t = n A, A's rows the sheared lattice's vectors).
+An image whose bounding sphere is beyond the query's reach is skipped; a capsule's own primary
+image (n = 0) is not another capsule. Unbounded: one image, t = 0.
 """
 
 import functools
@@ -24,7 +32,33 @@ from . import common
 @functools.cache
 def build(scalar):
     T = common.types(scalar)
-    vec3 = T.vec3
+    vec3, mat33 = T.vec3, T.mat33
+
+    @wp.func
+    def image_n(p: vec3, c: vec3, A_inv: mat33, m: int):
+        """The lattice vector (as reals) of capsule image m of 27 about the one nearest p."""
+        s = (p - c) * A_inv
+        return vec3(wp.round(s[0]) + scalar(m % 3 - 1), wp.round(s[1]) + scalar((m // 3) % 3 - 1),
+                    wp.round(s[2]) + scalar(m // 9 - 1))
+
+    @wp.kernel(module="unique")
+    def capsule_sums(x: wp.array(dtype=vec3), node_capsule: wp.array(dtype=int), acc: wp.array(dtype=vec3)):
+        i = wp.tid()
+        wp.atomic_add(acc, node_capsule[i], x[i])
+
+    @wp.kernel(module="unique")
+    def capsule_centroids(acc: wp.array(dtype=vec3), count: wp.array(dtype=scalar), cen: wp.array(dtype=vec3),
+                          rad: wp.array(dtype=scalar)):
+        c = wp.tid()
+        cen[c] = acc[c] / count[c]
+        rad[c] = scalar(0.0)
+
+    @wp.kernel(module="unique")
+    def capsule_radii(x: wp.array(dtype=vec3), node_capsule: wp.array(dtype=int), cen: wp.array(dtype=vec3),
+                      rad: wp.array(dtype=scalar)):
+        i = wp.tid()
+        c = node_capsule[i]
+        wp.atomic_max(rad, c, wp.length(x[i] - cen[c]))
 
     @wp.kernel(module="unique")
     def to_points(x: wp.array(dtype=vec3), pts: wp.array(dtype=wp.vec3f)):
@@ -34,28 +68,40 @@ def build(scalar):
 
     @wp.kernel(module="unique")
     def node_gaps(x: wp.array(dtype=vec3), node_capsule: wp.array(dtype=int), meshes: wp.array(dtype=wp.uint64),
-                  edge: wp.array(dtype=wp.float32), max_dist: wp.float32, gap: wp.array(dtype=scalar),
+                  edge: wp.array(dtype=wp.float32), max_dist: wp.float32, n_img: int, A: mat33, A_inv: mat33,
+                  cen: wp.array(dtype=vec3), rad: wp.array(dtype=scalar), gap: wp.array(dtype=scalar),
                   partner: wp.array(dtype=int), ratio: wp.array(dtype=scalar), ratio_partner: wp.array(dtype=int)):
         i = wp.tid()
         a = node_capsule[i]
         q = x[i]
-        p = wp.vec3f(wp.float32(q[0]), wp.float32(q[1]), wp.float32(q[2]))
         best = max_dist
         who = int(-1)
         best_r = max_dist
         who_r = int(-1)
         for b in range(meshes.shape[0]):
-            if b != a:
-                r = wp.mesh_query_point_no_sign(meshes[b], p, max_dist)
-                if r.result:
-                    c = wp.mesh_eval_position(meshes[b], r.face, r.u, r.v)
-                    d = wp.length(c - p)
-                    if d < best:
-                        best = d
-                        who = b
-                    if d / edge[b] < best_r:  # in the partner's (the source's) edge lengths
-                        best_r = d / edge[b]
-                        who_r = b
+            for m in range(n_img):
+                t = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+                skip = b == a
+                if n_img > 1:
+                    n = image_n(q, cen[b], A_inv, m)
+                    t = n * A
+                    skip = skip and wp.length(n) == scalar(0.0)
+                    if wp.float32(wp.length(q - t - cen[b]) - rad[b]) > best_r * edge[b] and \
+                            wp.float32(wp.length(q - t - cen[b]) - rad[b]) > best:
+                        skip = True  # beyond every bound found so far
+                if not skip:
+                    qs = q - t
+                    p = wp.vec3f(wp.float32(qs[0]), wp.float32(qs[1]), wp.float32(qs[2]))
+                    r = wp.mesh_query_point_no_sign(meshes[b], p, max_dist)
+                    if r.result:
+                        c = wp.mesh_eval_position(meshes[b], r.face, r.u, r.v)
+                        d = wp.length(c - p)
+                        if d < best:
+                            best = d
+                            who = b
+                        if d / edge[b] < best_r:  # in the partner's (the source's) edge lengths
+                            best_r = d / edge[b]
+                            who_r = b
         gap[i] = scalar(best)
         partner[i] = who
         ratio[i] = scalar(best_r)
@@ -63,38 +109,59 @@ def build(scalar):
 
     @wp.kernel(module="unique")
     def repulsion_forces(x: wp.array(dtype=vec3), node_capsule: wp.array(dtype=int), meshes: wp.array(dtype=wp.uint64),
-                         area: wp.array(dtype=scalar), strength: wp.array(dtype=scalar), delta: scalar,
+                         area: wp.array(dtype=scalar), strength: wp.array(dtype=scalar), delta: scalar, n_img: int,
+                         A: mat33, A_inv: mat33, cen: wp.array(dtype=vec3), rad: wp.array(dtype=scalar),
                          F: wp.array(dtype=vec3)):
         """F[i] += strength[a] area[i] (delta - d) / delta^2 e for every other capsule's surface within
         delta of node i (d its distance, e the unit vector from the closest point to the node)."""
         i = wp.tid()
         a = node_capsule[i]
         q = x[i]
-        p = wp.vec3f(wp.float32(q[0]), wp.float32(q[1]), wp.float32(q[2]))
         acc = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
         for b in range(meshes.shape[0]):
-            if b != a:
-                r = wp.mesh_query_point_no_sign(meshes[b], p, wp.float32(delta))
-                if r.result:
-                    c = wp.mesh_eval_position(meshes[b], r.face, r.u, r.v)
-                    e = vec3(scalar(p[0] - c[0]), scalar(p[1] - c[1]), scalar(p[2] - c[2]))
-                    d = wp.length(e)
-                    if d < delta and d > scalar(0.0):
-                        acc += e * (strength[a] * area[i] * (delta - d) / (delta * delta * d))
+            for m in range(n_img):
+                t = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+                skip = b == a
+                if n_img > 1:
+                    n = image_n(q, cen[b], A_inv, m)
+                    t = n * A
+                    skip = (skip and wp.length(n) == scalar(0.0)) or wp.length(q - t - cen[b]) > rad[b] + delta
+                if not skip:
+                    qs = q - t
+                    p = wp.vec3f(wp.float32(qs[0]), wp.float32(qs[1]), wp.float32(qs[2]))
+                    r = wp.mesh_query_point_no_sign(meshes[b], p, wp.float32(delta))
+                    if r.result:
+                        c = wp.mesh_eval_position(meshes[b], r.face, r.u, r.v)
+                        e = vec3(scalar(p[0] - c[0]), scalar(p[1] - c[1]), scalar(p[2] - c[2]))
+                        d = wp.length(e)
+                        if d < delta and d > scalar(0.0):
+                            acc += e * (strength[a] * area[i] * (delta - d) / (delta * delta * d))
         F[i] = F[i] + acc
 
-    return SimpleNamespace(to_points=to_points, node_gaps=node_gaps, repulsion_forces=repulsion_forces)
+    return SimpleNamespace(to_points=to_points, node_gaps=node_gaps, repulsion_forces=repulsion_forces,
+                           image_n=image_n, capsule_sums=capsule_sums, capsule_centroids=capsule_centroids,
+                           capsule_radii=capsule_radii)
 
 
 def launch_to_points(k, x, pts):
     wp.launch(k.to_points, dim=pts.shape[0], device=pts.device, inputs=[x], outputs=[pts])
 
 
-def launch_repulsion(k, x, node_capsule, meshes, area, strength, delta, F):
-    wp.launch(k.repulsion_forces, dim=x.shape[0], device=x.device, inputs=[x, node_capsule, meshes, area, strength, delta],
+def launch_repulsion(k, x, node_capsule, meshes, area, strength, delta, img, F):
+    wp.launch(k.repulsion_forces, dim=x.shape[0], device=x.device,
+              inputs=[x, node_capsule, meshes, area, strength, delta, img.n_img, img.A, img.A_inv, img.cen, img.rad],
               outputs=[F])
 
 
-def launch_node_gaps(k, x, node_capsule, meshes, edge, max_dist, gap, partner, ratio, ratio_partner):
-    wp.launch(k.node_gaps, dim=x.shape[0], device=x.device, inputs=[x, node_capsule, meshes, edge, wp.float32(max_dist)],
+def launch_node_gaps(k, x, node_capsule, meshes, edge, max_dist, img, gap, partner, ratio, ratio_partner):
+    wp.launch(k.node_gaps, dim=x.shape[0], device=x.device,
+              inputs=[x, node_capsule, meshes, edge, wp.float32(max_dist), img.n_img, img.A, img.A_inv, img.cen, img.rad],
               outputs=[gap, partner, ratio, ratio_partner])
+
+
+def launch_bounds(k, x, node_capsule, acc, count, cen, rad):
+    """cen, rad (nc,): each capsule's node centroid and largest node distance from it."""
+    acc.zero_()
+    wp.launch(k.capsule_sums, dim=x.shape[0], device=x.device, inputs=[x, node_capsule], outputs=[acc])
+    wp.launch(k.capsule_centroids, dim=acc.shape[0], device=x.device, inputs=[acc, count], outputs=[cen, rad])
+    wp.launch(k.capsule_radii, dim=x.shape[0], device=x.device, inputs=[x, node_capsule, cen], outputs=[rad])

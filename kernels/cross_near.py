@@ -23,13 +23,15 @@ from types import SimpleNamespace
 import warp as wp
 
 from . import common
+from . import contact
 
 
 @functools.cache
 def build(scalar):
     C = common.build(scalar)
     T = C.types
-    vec3 = T.vec3
+    vec3, mat33 = T.vec3, T.mat33
+    image_n = contact.build(scalar).image_n
     zero, half, one = scalar(0.0), scalar(0.5), scalar(1.0)
     third = scalar(1.0 / 3.0)
     stokeslet = C.stokeslet
@@ -117,18 +119,29 @@ def build(scalar):
     def cross_near(x: wp.array(dtype=vec3), node_capsule: wp.array(dtype=int), meshes: wp.array(dtype=wp.uint64),
                    cap_tri_start: wp.array(dtype=int), radius: wp.array(dtype=wp.float32),
                    tris: wp.array2d(dtype=int), tri_weight: wp.array(dtype=scalar), corner: wp.array(dtype=vec3),
-                   tri_q: wp.array(dtype=vec3), max_level: int, coef: scalar, u: wp.array(dtype=vec3),
+                   tri_q: wp.array(dtype=vec3), max_level: int, coef: scalar, n_img: int, A: mat33, A_inv: mat33,
+                   cen: wp.array(dtype=vec3), rad: wp.array(dtype=scalar), u: wp.array(dtype=vec3),
                    count: wp.array(dtype=int), unresolved: wp.array(dtype=int)):
         i = wp.tid()
         a = node_capsule[i]
-        p = x[i]
-        pf = wp.vec3f(wp.float32(p[0]), wp.float32(p[1]), wp.float32(p[2]))
         acc = vec3(zero, zero, zero)
         n_near = int(0)
         n_short = int(0)
         for b in range(meshes.shape[0]):
-            if b != a:
+            for im in range(n_img):
+                # the node moved by -s meets image s of capsule b (kernels/contact.py image_n)
+                s = vec3(zero, zero, zero)
+                skip = b == a
                 r = radius[b]
+                if n_img > 1:
+                    nv = image_n(x[i], cen[b], A_inv, im)
+                    s = nv * A
+                    skip = (skip and wp.length(nv) == zero) or \
+                        wp.length(x[i] - s - cen[b]) > rad[b] + scalar(1.7320508075688772) * scalar(r)
+                if skip:
+                    continue
+                p = x[i] - s
+                pf = wp.vec3f(wp.float32(p[0]), wp.float32(p[1]), wp.float32(p[2]))
                 q = wp.mesh_query_aabb(meshes[b], pf - wp.vec3f(r, r, r), pf + wp.vec3f(r, r, r))
                 face = int(0)
                 while wp.mesh_query_aabb_next(q, face):
@@ -169,9 +182,10 @@ def build(scalar):
 
 
 def launch_cross_near(k, x, node_capsule, meshes, cap_tri_start, radius, tris, tri_weight, corner, tri_q, max_level,
-                      coef, u, count, unresolved):
+                      coef, img, u, count, unresolved):
     wp.launch(k.cross_near, dim=x.shape[0], device=x.device,
-              inputs=[x, node_capsule, meshes, cap_tri_start, radius, tris, tri_weight, corner, tri_q, max_level, coef],
+              inputs=[x, node_capsule, meshes, cap_tri_start, radius, tris, tri_weight, corner, tri_q, max_level, coef,
+                      img.n_img, img.A, img.A_inv, img.cen, img.rad],
               outputs=[u, count, unresolved])
 
 

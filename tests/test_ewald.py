@@ -182,8 +182,9 @@ def test_periodic_scene_checks():
     from warpcapsule.errors import SceneError
     from warpcapsule.model import Model
 
-    with pytest.raises(SceneError, match="domain.type = \"periodic\": 2 capsules"):
-        sc.from_dict({"capsule": [{"center": [0, 0, 0]}, {"center": [3, 0, 0]}], "domain": {"type": "periodic"}})
+    with pytest.raises(SceneError, match=r"overlaps capsule 1 \(its periodic image\)"):  # 1.5 apart across the face
+        Model.from_scene(sc.from_dict({"capsule": [{"center": [-2.25, 0, 0]}, {"center": [2.25, 0, 0]}],
+                                       "domain": {"type": "periodic", "box": [6.0, 6.0, 6.0]}}))
     with pytest.raises(SceneError, match="numerics.far_field = 'direct'"):
         periodic_scene(8.0, numerics={"far_field": "direct"})
     with pytest.raises(SceneError, match="only with domain.type"):
@@ -249,3 +250,71 @@ def test_dilute_box_runs_like_the_unbounded_capsule(tmp_path):
     sxy = np.asarray(dg["Sxy"])
     np.testing.assert_allclose(dg["eta_r"] - 1.0, (10.0 / 3.0) * math.pi * sxy / 1000.0, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(dg["phi"], 4 * math.pi / 3 / 1000.0, rtol=2e-2)
+
+
+def pair_in_box(xb, L=6.0, s=2):
+    from warpcapsule import scene as sc
+
+    return sc.from_dict({"capsule": [{"center": [-1.9, 0.1, 0], "mesh": "geodesic", "subdivisions": s},
+                                     {"center": [xb, -0.1, 0], "mesh": "geodesic", "subdivisions": s}],
+                         "membrane": {"law": "neo-hookean", "G": 0.1},
+                         "domain": {"type": "periodic", "box": [L, L, L]},
+                         "time": {"dt": 0.01, "integrator": "rk2", "check_dt": False}})
+
+
+def test_gap_and_near_field_meet_the_images():
+    """Two capsules 0.2 a apart across the box's face (centres at x = -1.9 and 1.9 in a box of 6, 3.8
+    apart directly): the gap is measured through the image, and the single layer (with the near field
+    between capsules) equals that of the same pair side by side (x = -1.9 and -4.1, a lattice vector
+    away), to round-off: the images enter the near field exactly as the capsules do."""
+    from warpcapsule import model as mdl
+    from warpcapsule.contact import Gaps
+
+    vel = []
+    for xb in (1.9, -4.1):  # across the face; side by side
+        m = mdl.Model.from_scene(pair_in_box(xb))
+        g = Gaps(m).measure(m.vectors(m.X), 0.0)
+        assert 0.209 < g["gap"][0] < 0.23 and g["gap_partner"][0] == 1, g  # centres 2.209 apart
+        v = m.velocity()
+        assert v.cross is not None
+        c = np.asarray(m.scene.capsules[1].center)
+        y = m.X - np.where(m.mesh.node_capsule[:, None] == 1, c, [-1.9, 0.1, 0.0])
+        dens = np.stack([1 + 0.5 * y[:, 2], 0.3 * y[:, 0], -y[:, 1]], 1)
+        vel.append(v.single_layer(m.vectors(m.X), dens))
+        assert v.cross.outputs["count"].numpy().sum() > 0
+    np.testing.assert_allclose(vel[0], vel[1], atol=1e-9 * np.abs(vel[1]).max())
+
+
+def test_a_capsule_meets_its_own_image():
+    """One capsule in a box 2.25 a wide along x: its gap is to its own image (0.25 a less the faces'
+    sagitta) and the near field corrects for it."""
+    from warpcapsule import model as mdl
+    from warpcapsule.contact import Gaps
+
+    m = mdl.Model.from_scene(periodic_scene([2.25, 6.0, 6.0], s=2))
+    g = Gaps(m).measure(m.vectors(m.X), 0.0)
+    assert 0.2 < g["gap"][0] < 0.25 and g["gap_partner"][0] == 0
+    v = m.velocity()
+    v.single_layer(m.vectors(m.X), np.ones((m.n_nodes, 3)))
+    assert v.cross.outputs["count"].numpy().sum() > 0
+    far = mdl.Model.from_scene(periodic_scene(8.0, s=2))
+    gf = Gaps(far).measure(far.vectors(far.X), 0.0)
+    assert gf["gap"][0] > 5.9
+
+
+def test_random_placement_is_seeded_and_overlap_free():
+    from warpcapsule import placement
+    from warpcapsule.errors import SceneError
+
+    a = placement.suspension(12, 0.15, seed=4, min_gap=0.3)
+    b = placement.suspension(12, 0.15, seed=4, min_gap=0.3)
+    assert a == b and a != placement.suspension(12, 0.15, seed=5, min_gap=0.3)
+    L = a["domain"]["box"][0]
+    np.testing.assert_allclose(12 * 4 * math.pi / 3 / L ** 3, 0.15, rtol=1e-5)
+    c = np.array([k["center"] for k in a["capsule"]])
+    d = c[:, None] - c[None]
+    d -= L * np.round(d / L)
+    r = np.linalg.norm(d, axis=-1) + 10 * np.eye(len(c))
+    assert r.min() >= 2.3 - 1e-5
+    with pytest.raises(SceneError, match="phi"):
+        placement.suspension(8, 0.35)

@@ -112,3 +112,20 @@ def test_every_dataset_is_described_and_scaled(tmp_path):
         assert cells.shape[0] == 2 * (2 * 16 + 16)  # per 8x4 capsule: 16 quadrilaterals split in two, 16 pole triangles
     for name in ("frames/trace_T1_1", "frames/marker_angle_0", "diagnostics/Sxy", "checkpoint/u", "mesh/meridians_1"):
         assert name in seen, name
+
+
+def test_adaptive_run_writes_every_frame_of_its_interval(tmp_path):
+    """dt = "auto" with its cap at the frame interval: a step that ends within round-off of a frame
+    time lands on it (before the fix, 6 * 0.05 = 0.30000000000000004 was missed by a step ending at 0.3,
+    and frames 0.3-0.6 of such a run were silently absent)."""
+    from warpcapsule import scene as sc
+    from warpcapsule import simulation
+    from warpcapsule.model import Model
+    from warpcapsule.output import read_run
+
+    scene = sc.from_dict({"capsule": {"mesh": "geodesic", "subdivisions": 1}, "membrane": {"law": "neo-hookean", "G": 0.1},
+                          "time": {"dt": "auto", "integrator": "rk23", "t_end": 1.0, "dt_max": 0.05},
+                          "output": {"interval": 0.05}})
+    simulation.Simulation(Model.from_scene(scene), path=tmp_path / "a.h5").run()
+    t = read_run(tmp_path / "a.h5").t
+    np.testing.assert_allclose(t, 0.05 * np.arange(21), atol=1e-12)

@@ -116,3 +116,43 @@ def test_bending_benchmark_script(tmp_path):
     mtime = f.stat().st_mtime_ns
     bending_benchmark.main(args)
     assert f.stat().st_mtime_ns == mtime
+
+
+def test_suspension_rheology_script(tmp_path):
+    """Two capsules in a box at phi = 0.1 and the dilute table at one box, short runs on geodesic s = 1:
+    the tables carry eta_r with a block error, and (eta_r - 1) / phi beside the unbounded [mu]."""
+    import csv
+
+    import suspension_rheology
+
+    suspension_rheology.main(["--phis", "0.1", "--n", "2", "--dilute", "5", "--G", "0.1", "--t-end", "1.0",
+                              "--interval", "0.05", "--subdivisions", "1", "--out", str(tmp_path)])
+    rows = list(csv.DictReader(open(tmp_path / "suspension_rheology.csv")))
+    kinds = [r["kind"] for r in rows]
+    assert kinds == ["suspension", "unbounded", "dilute"] and all(r["status"] == "completed" for r in rows)
+    sus, unb, dil = rows
+    assert float(sus["eta_r"]) > 1.0 and float(sus["eta_r_err"]) >= 0.0
+    assert float(unb["intrinsic"]) > 0 and abs(float(dil["intrinsic"]) / float(unb["intrinsic"]) - 1) < 0.5
+
+
+def test_ewald_cost_script(tmp_path):
+    import csv
+
+    import ewald_cost
+
+    ewald_cost.main(["--sizes", "300,600", "--tols", "1e-4,1e-8", "--repeat", "1", "--out", str(tmp_path)])
+    rows = list(csv.DictReader(open(tmp_path / "ewald_cost.csv")))
+    assert len(rows) == 4
+    for r in rows:
+        assert float(r["error"]) < 30 * float(r["tol"])
+
+
+def test_lambda_cost_script(tmp_path):
+    import csv
+
+    import lambda_cost
+
+    lambda_cost.main(["--lams", "1,3", "--meshes", "geodesic:1", "--steps", "2", "--out", str(tmp_path)])
+    rows = list(csv.DictReader(open(tmp_path / "lambda_cost.csv")))
+    assert [r["solve"] for r in rows] == ["explicit", "gmres"] and float(rows[1]["iterations"]) > 0
+    assert float(rows[0]["ratio_to_lambda1"]) == 1.0

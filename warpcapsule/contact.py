@@ -16,11 +16,23 @@ from .kernels import contact
 class CapsuleMeshes:
     """A Warp BVH mesh (wp.Mesh) of every capsule's quadrature triangles over one shared fp32 copy of
     the node positions (one per model: `Model.capsule_meshes`); `update(x)` copies x and refits them. `ids` (nc,) uint64 for the kernels;
-    capsule c's face f is the quadrature triangle capsule_tri_start[c] + f."""
+    capsule c's face f is the quadrature triangle capsule_tri_start[c] + f.
+
+    In a periodic box (issue 17) the kernels also meet every capsule's images (kernels/contact.py):
+    the attributes n_img (27; 1 unbounded), A, A_inv (the sheared lattice, `set_strain`), cen, rad
+    (nc,) (each capsule's node centroid and radius, computed in `update`)."""
 
     def __init__(self, model):
         mesh = model.mesh
+        self.model = model
         self.k = contact.build(model.scalar)
+        T, nc = model.types, mesh.n_capsules
+        self.periodic = model.scene.domain.type == "periodic"
+        self.n_img = 27 if self.periodic else 1
+        self.cen, self.rad = model.zeros(T.vec3, nc), model.zeros(model.scalar, nc)
+        self._acc = model.zeros(T.vec3, nc)
+        self._count = model.scalars(np.bincount(mesh.node_capsule, minlength=nc).astype(np.float64))
+        self.set_strain(0.0)
         self.points = wp.array(model.X.astype(np.float32), dtype=wp.vec3f, device=model.device)
         self.meshes = []
         for c in range(mesh.n_capsules):
@@ -30,10 +42,23 @@ class CapsuleMeshes:
         self.ids = wp.array(np.array([m.id for m in self.meshes], dtype=np.uint64), dtype=wp.uint64,
                             device=model.device)
 
+    def set_strain(self, strain: float):
+        T = self.model.types
+        if self.periodic:
+            from .ewald import Lattice
+
+            lat = Lattice.at_strain(self.model.scene.domain.box, strain)
+            A, A_inv = lat.A, lat.A_inv
+        else:
+            A = A_inv = np.eye(3)
+        self.A, self.A_inv = T.mat33(*A.ravel()), T.mat33(*A_inv.ravel())
+
     def update(self, x):
         contact.launch_to_points(self.k, x, self.points)
         for m in self.meshes:
             m.refit()
+        if self.periodic:
+            contact.launch_bounds(self.k, x, self.model.arrays["node_capsule"], self._acc, self._count, self.cen, self.rad)
 
 
 class Gaps:
@@ -48,7 +73,7 @@ class Gaps:
 
     @classmethod
     def needs(cls, scene) -> bool:
-        return len(scene.capsules) > 1
+        return len(scene.capsules) > 1 or scene.domain.type == "periodic"  # periodic: a capsule's own images too
 
     def __init__(self, model):
         self.model = model
@@ -67,10 +92,13 @@ class Gaps:
         self.ratio_partner = model.zeros(wp.int32, model.n_nodes)
         self.node_capsule = mesh.node_capsule
 
-    def measure(self, x) -> dict:
+    def measure(self, x, t: float | None = None) -> dict:
+        """t: the time of x (a periodic box's lattice moves with the strain); None keeps the last lattice."""
+        if t is not None and self.bvh.periodic:
+            self.bvh.set_strain(self.model.flow.strain(t))
         self.bvh.update(x)
         contact.launch_node_gaps(self.k, x, self.model.arrays["node_capsule"], self.bvh.ids, self.edge_dev,
-                                 self.max_dist, self.gap, self.partner, self.ratio, self.ratio_partner)
+                                 self.max_dist, self.bvh, self.gap, self.partner, self.ratio, self.ratio_partner)
         g, r = self.gap.numpy().astype(np.float64), self.ratio.numpy().astype(np.float64)
         p, pr = self.partner.numpy(), self.ratio_partner.numpy()
         nc = self.model.n_capsules
@@ -97,7 +125,7 @@ class Repulsion:
 
     @classmethod
     def needs(cls, scene) -> bool:
-        return len(scene.capsules) > 1 and scene.numerics.repulsion > 0
+        return (len(scene.capsules) > 1 or scene.domain.type == "periodic") and scene.numerics.repulsion > 0
 
     def __init__(self, model):
         self.model = model
@@ -116,4 +144,4 @@ class Repulsion:
     def add(self, x, F):
         self.bvh.update(x)
         contact.launch_repulsion(self.k, x, self.model.arrays["node_capsule"], self.bvh.ids, self.area, self.strength,
-                                 self.delta, F)
+                                 self.delta, self.bvh, F)

@@ -108,7 +108,11 @@ class Ewald:
         self.u_real, self.count = z(vec3, n_targets), z(wp.int32, n_targets)
         self.u_four = z(vec3, n_targets)
         ncell = max(8, min(128, int(round((n_sources / 4.0) ** (1.0 / 3.0)))))
-        self.grid = wp.HashGrid(ncell, ncell, ncell, device=device, dtype=scalar)
+        try:
+            self.grid = wp.HashGrid(ncell, ncell, ncell, device=device, dtype=scalar)
+        except TypeError:  # a Warp whose hash grids are fp32 only
+            raise SceneError(f'domain.type = "periodic": this Warp ({wp.config.version}) has no {scalar.__name__} '
+                             "HashGrid; upgrade warp-lang (or run --precision fp32)") from None
         self.set_strain(strain)
 
     def set_strain(self, strain: float):

@@ -107,7 +107,7 @@ class HealthMonitor:
 
         self.gaps = Gaps(model) if Gaps.needs(model.scene) else None  # several capsules only
 
-    def measure(self, x) -> dict:
+    def measure(self, x, t: float | None = None) -> dict:
         A, m = self.arr, self.model.arrays
         hk.launch_health(self.k, x, m["tris"], m["tri_capsule"], A["S0"], A["aspect0"], m["node_tri_start"],
                          m["node_tri"], A["loop_start"], A["loop_nodes"], A["loop_capsule"], A["n_node"],
@@ -120,13 +120,13 @@ class HealthMonitor:
                    sawtooth=A["nyq"].numpy().astype(np.float64),
                    volume=A["vol"].numpy().astype(np.float64) / self.V0)
         if self.gaps is not None:
-            out.update(self.gaps.measure(x))
+            out.update(self.gaps.measure(x, t))
         self.last = out
         return out
 
     def check(self, sim, x):
         """Raise StopRun on the first fatal condition (in order of severity)."""
-        h = self.measure(x)
+        h = self.measure(x, getattr(sim, "t", None))
         cfg = self.cfg
         cap = lambda i: f" (capsule {i})" if self.model.mesh.n_capsules > 1 else ""  # noqa: E731
         finer = lambda i: self.finer[i]  # noqa: E731
@@ -161,7 +161,9 @@ class HealthMonitor:
             if np.any(ratio < lim):
                 i = int(np.argmin(ratio))
                 j = int(h["gap_edges_partner"][i])
-                raise StopRun(f"capsules {i} and {j} came within {ratio[i] * self.gaps.edge[j]:.3g} a ({ratio[i]:.2f} of "
+                who = (f"capsule {i} came within {ratio[i] * self.gaps.edge[j]:.3g} a of its own periodic image" if i == j
+                       else f"capsules {i} and {j} came within {ratio[i] * self.gaps.edge[j]:.3g} a")
+                raise StopRun(f"{who} ({ratio[i]:.2f} of "
                               f"capsule {j}'s mean "
                               f"edge {self.gaps.edge[j]:.3g}; limit {lim:g}, checks.gap = {cfg.gap:g}), closer than the "
                               "single-layer rule between capsules resolves", f"use {finer(j)} (smaller elements resolve a smaller "

@@ -385,15 +385,19 @@ def check_geometry(scene, mesh):
     parts = [slice(mesh.capsule_node_start[c], mesh.capsule_node_start[c + 1]) for c in range(nc)]
     cen = np.array([mesh.X[p].mean(axis=0) for p in parts])
     rad = np.array([np.linalg.norm(mesh.X[p] - cen[c], axis=1).max() for c, p in enumerate(parts)])
+    box = np.asarray(scene.domain.box, float) if scene.domain.type == "periodic" else None
     for i in range(nc):
         for j in range(nc):
-            if i == j or np.linalg.norm(cen[i] - cen[j]) >= rad[i] + rad[j]:
+            # periodic: capsule j's image nearest capsule i (the unsheared lattice at the start)
+            shift = 0.0 if box is None else box * np.round((cen[i] - cen[j]) / box)
+            if i == j or np.linalg.norm(cen[i] - shift - cen[j]) >= rad[i] + rad[j]:
                 continue
-            pts = np.vstack([mesh.X[parts[i]], cen[i]])  # its nodes and its centre (coincident capsules)
+            pts = np.vstack([mesh.X[parts[i]], cen[i]]) - shift  # its nodes and its centre (coincident capsules)
             near = np.linalg.norm(pts - cen[j], axis=1) < rad[j]
             if near.any() and (solid_angle_winding(pts[near], mesh.X, cells[cell_cap == j]) > 0.5).any():
+                img = "" if box is None or not np.any(shift) else " (its periodic image)"
                 raise SceneError(f"{capsule_tag(i, nc)}.center = {list(scene.capsules[i].center)!r}: capsule {i} "
-                                 f"overlaps capsule {j} (centre {list(scene.capsules[j].center)!r}); move them apart")
+                                 f"overlaps capsule {j}{img} (centre {list(scene.capsules[j].center)!r}); move them apart")
 
 
 def _check_box(scene, mesh):

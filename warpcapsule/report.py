@@ -28,6 +28,17 @@ def late(t, y, window=1.0):
     return float(np.mean(y[sel])), float(np.max(y[sel]) - np.min(y[sel]))
 
 
+def block_mean(t, y, t_from: float, n_blocks: int = 5):
+    """Mean of y over t >= t_from and its standard error from n_blocks equal blocks of the samples (the
+    blocks' spread / sqrt(n_blocks - 1)); (nan, nan) with fewer than 2 samples per block."""
+    y = np.asarray(y, float)[np.asarray(t) >= t_from]
+    m = len(y) // n_blocks
+    if m < 2:
+        return float("nan"), float("nan")
+    b = y[: m * n_blocks].reshape(n_blocks, m).mean(axis=1)
+    return float(b.mean()), float(b.std(ddof=1) / np.sqrt(n_blocks))
+
+
 def write_report(path, out=None) -> list:
     import matplotlib
 
@@ -85,6 +96,14 @@ def write_report(path, out=None) -> list:
             m, s = late(t, y)
             name = "theta / pi" if k == "theta" else k
             lines.append(f"| {name} | {y[-1]:.5g} | {m:.5g} | {s:.2g} |")
+
+    if "eta_r" in run.diagnostics and len(t) > 10:  # a periodic box: the bulk stress over the second half
+        lines += ["", f"Bulk stress of the periodic box over kt >= {t[-1] / 2:.3g} (mean and standard error of 5 "
+                      "block means; phi = " + f"{float(np.mean(run.diagnostics['phi'])):.4g}):", "",
+                  "| quantity | mean | standard error |", "| --- | --- | --- |"]
+        for k in ("eta_r", "N1_bulk", "N2_bulk"):
+            m, e = block_mean(t, run.diagnostics[k], t[-1] / 2)
+            lines.append(f"| {k} | {m:.5g} | {e:.2g} |")
 
     with h5py.File(path, "r") as f:
         frames = f["frames"]

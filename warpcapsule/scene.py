@@ -252,6 +252,7 @@ def from_dict(d: dict, source: str = "") -> Scene:
             raise SceneError(f'{tag}.aspect = {c.aspect!r}: only allowed with shape = "spheroid"')
     sc = {n: _section(n, d.get(n)) for n in ("membrane", "flow", "domain", "time", "numerics", "checks", "output")}
     _check_domain(sc, nc)
+    _check_viscosity_ratio(sc, caps)
     from . import stepper  # the integrator registry
 
     if sc["time"].integrator not in stepper.INTEGRATORS:
@@ -292,6 +293,24 @@ def from_dict(d: dict, source: str = "") -> Scene:
     return scene
 
 
+def _check_viscosity_ratio(sc: dict, caps):
+    lam = sc["flow"].viscosity_ratio
+    if lam == 1.0:
+        return
+    why = None
+    if len(caps) > 1:
+        why = f"{len(caps)} capsules (the double layer between capsules is not built yet)"
+    elif sc["domain"].type == "periodic":
+        why = 'domain.type = "periodic" (the double layer has no periodic sum yet)'
+    elif sc["membrane"].forces != "energy":
+        why = f'membrane.forces = {sc["membrane"].forces!r} (the double layer is built on the energy scheme\'s nodes)'
+    elif sc["membrane"].bending > 0 or any(dict(c.membrane).get("bending", 0) > 0 for c in caps):
+        why = "membrane.bending > 0 (the stabilized bending step is derived for lambda = 1)"
+    if why:
+        raise SceneError(f"flow.viscosity_ratio = {lam!r}: lambda != 1 runs one capsule in an unbounded fluid with "
+                         f"the energy forces and no bending for now; this scene has {why}")
+
+
 def _check_domain(sc: dict, n_capsules: int):
     dom, num = sc["domain"], sc["numerics"]
     if dom.type != "periodic":
@@ -301,9 +320,6 @@ def _check_domain(sc: dict, n_capsules: int):
     if num.far_field not in ("auto", "ewald"):
         raise SceneError(f'numerics.far_field = {num.far_field!r}: domain.type = "periodic" sums the single layer by '
                          'Ewald\'s method; use "auto" (or "ewald")')
-    if n_capsules > 1:
-        raise SceneError(f'domain.type = "periodic": {n_capsules} capsules; one capsule per box for now (the gap, the '
-                         "near field and the contact between capsules do not include the periodic images yet)")
     if sc["membrane"].forces != "energy":
         raise SceneError('domain.type = "periodic": needs membrane.forces = "energy" (the Ewald far field sums the '
                          "energy scheme's point sources)")

@@ -208,8 +208,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                       FORCES.names()),
     },
     "flow": {
-        "viscosity_ratio": Key(1.0, NUM, "lambda = inner / outer viscosity (only 1 is supported)",
-                               check=lambda v: None if v == 1 else "only 1.0 is supported"),
+        "viscosity_ratio": Key(1.0, NUM, "lambda = inner / outer viscosity: 1 (the seed's: no double layer), or any "
+                               "other value in [0.01, 100] (the double layer, solved by GMRES; one capsule, unbounded, "
+                               "energy forces, no bending)", check=_between(0.01, 100.0)),
         "type": Key("shear", str, "incident flow: u = k (y, 0, 0)", ("shear",)),
         "schedule": Key([[0.0, 1.0]], list, "shear rate k(t)/k as [[t0, r0], [t1, r1], ...], piecewise constant",
                         check=_schedule),
@@ -250,6 +251,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                check=lambda v: None if 1 <= v <= 200 else "must be in 1..200"),
         "volume_correction": Key("auto", str, "project the velocity on dV/dt = 0 per capsule (auto: on for energy "
                                  "forces, off for the seed's)", ("auto", "on", "off")),
+        "gmres_tol": Key(1e-8, NUM, "lambda != 1: the relative residual of each double-layer GMRES solve",
+                         check=_between(1e-14, 1e-3)),
         "far_field": Key("auto", str, 'the all-pairs single-layer sum: "direct" (a loop per target), "tiled" (shared-memory '
                          'tiles, split sources: the GPU\'s), "ewald" (the periodic box\'s) or "auto" (ewald in a '
                          'periodic box, else tiled on a GPU, direct on the CPU)',

@@ -148,7 +148,7 @@ class Simulation:
         d = self.diag(x, u)
         if self.monitor is not None:
             # the health check of this step (if it ran) measured this very state
-            h = self.monitor.last if self._checked_step == st.step else self.monitor.measure(st.x)
+            h = self.monitor.last if self._checked_step == st.step else self.monitor.measure(st.x, st.t)
             d.update({"min_area_ratio": h["min_area"], "min_normal_cos": h["min_cos"],
                       "aspect_growth": h["aspect_growth"]})
             if "gap" in h:
@@ -158,6 +158,11 @@ class Simulation:
         bend = getattr(self.velocity.forces, "bending", None)
         if bend is not None:
             d["bending_energy"] = bend.energy(st.x)
+        if hasattr(self.velocity, "iterations_total"):  # lambda != 1: the GMRES solves since the last frame
+            v, (n0, i0) = self.velocity, getattr(self, "_gmres_mark", (0, 0))
+            d["gmres_iterations"] = np.float64((v.iterations_total - i0) / max(1, v.solves - n0))
+            d["gmres_residual"] = np.float64(v.residual)
+            self._gmres_mark = (v.solves, v.iterations_total)
         for k in self.history:
             self.history[k].append(st.t if k == "t" else d[k].copy())
         arrays = {"x": x} if self.scene.output.frames else {}
@@ -306,7 +311,10 @@ class Simulation:
         while st.t < b - 1e-12 * max(1.0, b):
             self._check_interrupt()
             h = st.h
-            hh = min(h, b - st.t)
+            rem = b - st.t
+            # land on b exactly when the step would end within round-off of it: a step ending at b less
+            # 1e-17 would skip the frame due at b (its time would not be the frame time)
+            hh = rem if h >= rem - 1e-12 * max(1.0, b) else h
             self.stepper.step(self.velocity, st.x, hh, self.x_new)
             st.evaluations += self.tableau.stages
             advect.launch_max_norm(self.k_adv, self.stepper.err, err)

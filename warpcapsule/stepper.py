@@ -179,4 +179,6 @@ def scene_dt_limit(scene) -> float:
         m = scene.membrane_of(i)  # the capsule's own law, G, C, bending
         out.append(dt_limit(MESHES.get(c.mesh).min_spacing(c), m.G, m.forces, scene.time.integrator, m.law, m.C,
                             c.mesh, m.bending if explicit else 0.0))
-    return min(out)
+    # lambda != 1: a short membrane mode's mobility is 1 / (2 mu (1 + lambda) q), 2 / (1 + lambda) times the
+    # lambda = 1 one, so the limit scales by (1 + lambda) / 2; above lambda = 1 it is kept (not measured yet)
+    return min(out) * min(1.0, 0.5 * (1.0 + scene.flow.viscosity_ratio))

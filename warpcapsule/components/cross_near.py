@@ -27,7 +27,8 @@ class CrossNear(Component):
 
     @classmethod
     def needs(cls, scene) -> bool:
-        return len(scene.capsules) > 1 and scene.numerics.cross_near
+        # a periodic box: also a capsule and its own images (cheap when they are far: a bound test per image)
+        return (len(scene.capsules) > 1 or scene.domain.type == "periodic") and scene.numerics.cross_near
 
     def __init__(self, model, forces):
         super().__init__(model)
@@ -55,5 +56,5 @@ class CrossNear(Component):
         self.bvh.update(x)
         A, o = self.model.arrays, self.forces.outputs
         cross_near.launch_cross_near(self.k, x, A["node_capsule"], self.bvh.ids, self.cap_tri_start, self.radius,
-                                     A["tris"], A["tri_weight"], o["corner"], o["tri_q"], self.max_level, coef, u,
+                                     A["tris"], A["tri_weight"], o["corner"], o["tri_q"], self.max_level, coef, self.bvh, u,
                                      self.outputs["count"], self.outputs["unresolved"])

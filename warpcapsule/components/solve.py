@@ -5,6 +5,11 @@ composed once from the scene's components.
              u = u_inf + coef sum_t int_t G . Delta f dS, coef = -1 / (8 pi mu); one evaluation is
              forces (loads, sources) -> far field -> near field (assembles u) -> near field between
              capsules (several capsules) -> volume constraint.
+  gmres      viscosity ratio lambda != 1 (issue 18): the second-kind equation (kernels/double_layer.py)
+             (1 + kappa) u - (kappa / 4 pi) D[u] = b,  kappa = (1 - lambda) / (1 + lambda),
+             b = 2 / (1 + lambda) times the lambda = 1 velocity, solved by SciPy's GMRES (a
+             LinearOperator over the double-layer kernel) warm-started from the last solution, then
+             the volume constraint. Stats: `iterations` and `residual` of the last solve.
 
     vel = model.velocity()
     vel(x, u)                   u (n,) vec3 at positions x (n,) vec3, with the flow's current grad_u
@@ -49,7 +54,7 @@ class ExplicitSolve(Component):
 
         self.cross = CrossNear(model, self.forces) if CrossNear.needs(sc) else None  # several capsules only
         self.constraint = VolumeConstraint(model) if VolumeConstraint.needs(sc) else None
-        self.coef = model.scalar(-1.0 / (4.0 * math.pi * (1.0 + sc.flow.viscosity_ratio)))
+        self.coef = model.scalar(-1.0 / (8.0 * math.pi))  # the lambda = 1 single layer (GMRESSolve scales it)
         self.one = model.scalar(1.0)
         self._u = None
 
@@ -81,6 +86,8 @@ class ExplicitSolve(Component):
     def set_time(self, t: float):
         if self.timed:
             self.far.set_time(t)
+            if self.cross is not None or getattr(self.forces, "repulsion", None) is not None:
+                self.model.capsule_meshes.set_strain(self.far.strain)  # the images the BVH queries meet
 
     def stabilizer(self, integrator: str):
         """The stage filter of stiff bending (BendingStep) when the scene has bending and
@@ -120,6 +127,96 @@ class ExplicitSolve(Component):
         if self.cross is not None:
             self.cross.evaluate(x, self.one, self._u)
         return self._u.numpy().astype(np.float64)
+
+
+@SOLVES.register
+class GMRESSolve(ExplicitSolve):
+    """lambda != 1: the explicit lambda = 1 velocity scaled to the right-hand side b, then GMRES on the
+    double-layer operator (module docstring). `tol`: numerics.gmres_tol (relative residual);
+    `iterations`, `residual`: of the last solve; `solves`, `iterations_total` over the run."""
+
+    name = "gmres"
+
+    @classmethod
+    def needs(cls, scene) -> bool:
+        return scene.flow.viscosity_ratio != 1.0
+
+    def __init__(self, model, far_field: str | None = None):
+        super().__init__(model, far_field)
+        from ..kernels import double_layer
+
+        lam = model.scene.flow.viscosity_ratio
+        self.lam = lam
+        self.kappa = (1.0 - lam) / (1.0 + lam)
+        self.scale = 2.0 / (1.0 + lam)
+        self.tol = float(model.scene.numerics.gmres_tol)
+        self.k_dl = double_layer.build(model.scalar)
+        T, n = model.types, model.n_nodes
+        self.area, self.normal = model.zeros(model.scalar, n), model.zeros(T.vec3, n)
+        self.w, self.dw = model.zeros(T.vec3, n), model.zeros(T.vec3, n)
+        self.np_dtype = np.float64 if model.scalar.__name__ == "float64" else np.float32
+        self.last = None
+        self.iterations = self.solves = self.iterations_total = 0
+        self.residual = 0.0
+
+    @property
+    def pass_names(self) -> list:
+        names = [p for c in (self.forces, self.far, self.near) for p in c.passes]
+        return names + ["node_geometry", "dl_subtracted (GMRES)"] + (list(self.constraint.passes) if self.constraint else [])
+
+    def double_layer(self, x, w: np.ndarray) -> np.ndarray:
+        """D[w] at the nodes (host in, host out), geometry from the last `node_geometry`."""
+        from ..kernels import double_layer
+
+        self.w.assign(w.astype(self.np_dtype))
+        double_layer.launch_dl_subtracted(self.k_dl, x, self.area, self.normal, self.model.arrays["node_capsule"],
+                                          self.w, self.dw)
+        return self.dw.numpy().astype(np.float64)
+
+    def __call__(self, x, u, grad_u=None):
+        from scipy.sparse.linalg import LinearOperator, gmres
+
+        from ..kernels import double_layer
+
+        m = self.model
+        self.forces.evaluate(x)
+        self.far.evaluate(x, self.forces.outputs["tri_q"])
+        self.near.evaluate(x, self.far.outputs["far"], m.flow.grad_u if grad_u is None else grad_u, self.coef, u)
+        b = self.scale * u.numpy().astype(np.float64).ravel()
+        A = m.arrays
+        double_layer.launch_node_geometry(self.k_dl, x, A["tris"], A["tri_weight"], A["node_tri_start"], A["node_tri"],
+                                          self.area, self.normal)
+        n = m.n_nodes
+        kap = self.kappa
+
+        def matvec(v):
+            v = np.asarray(v, np.float64).reshape(n, 3)
+            return ((1.0 + kap) * v - (kap / (4.0 * math.pi)) * self.double_layer(x, v)).ravel()
+
+        op = LinearOperator((3 * n, 3 * n), matvec=matvec, dtype=np.float64)
+        x0 = self.last if self.last is not None else b / (1.0 + kap)
+        count = [0]
+
+        def cb(_):
+            count[0] += 1
+
+        sol, info = gmres(op, b, x0=x0, rtol=self.tol, atol=0.0, restart=60, maxiter=20, callback=cb,
+                          callback_type="pr_norm")
+        res = float(np.linalg.norm(matvec(sol) - b) / max(np.linalg.norm(b), 1e-300))
+        self.iterations, self.residual = count[0], res
+        self.solves += 1
+        self.iterations_total += count[0]
+        if info != 0 and res > 10 * self.tol:
+            from ..health import StopRun
+
+            raise StopRun(f"the double-layer GMRES solve did not converge (relative residual {res:.3g} after "
+                          f"{count[0]} iterations; numerics.gmres_tol = {self.tol:g})",
+                          "a finer mesh or a smaller time step; lambda far from 1 conditions the system worse", "gmres")
+        self.last = sol
+        u.assign(sol.reshape(n, 3).astype(self.np_dtype))
+        if self.constraint is not None:
+            self.constraint.project(x, u)
+        return u
 
 
 def build_solve(model, **kw):

@@ -1,0 +1,77 @@
+"""Cost of the viscosity ratio (issue 18): GMRES iterations per solve and wall time per RK2 step against
+lambda, beside the lambda = 1 explicit step, side by side in one run on one device.
+
+    python scripts/lambda_cost.py --lams 0.1,0.5,1,2,5,10 --meshes geodesic:2,geodesic:3 --out docs/lambda
+
+Each case: a neo-Hookean capsule (G = 0.1) from rest, fixed RK2 steps of the scene's explicit estimate,
+--steps steps after one warm-up step (compilation excluded); the time per step is the median over the
+steps; the iterations are the mean per solve (two solves per step). Writes lambda_cost.md/.csv.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+import warp as wp
+
+from warpcapsule import model as mdl
+from warpcapsule import scene as sc
+from warpcapsule import simulation as sim
+from warpcapsule import stepper
+
+from fine_grids import mesh_keys, write_csv
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--lams", default="0.1,1,10")
+    ap.add_argument("--meshes", default="geodesic:2")
+    ap.add_argument("--steps", type=int, default=10)
+    ap.add_argument("--out", default="lambda_cost")
+    a = ap.parse_args(argv)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows, base = [], {}
+    for mspec in a.meshes.split(","):
+        for lam in (float(v) for v in a.lams.split(",")):
+            scene = sc.default().replace(**{"membrane.law": "neo-hookean", "membrane.G": 0.1, "flow.viscosity_ratio": lam,
+                                            "time.integrator": "rk2", "time.dt": 0.01, "time.check_dt": False,
+                                            **mesh_keys(mspec)})
+            dt = stepper.scene_dt_limit(scene)
+            scene = scene.replace(**{"time.dt": dt, "time.t_end": dt * (a.steps + 1)})
+            s = sim.Simulation(mdl.Model.from_scene(scene, device=a.device))
+            s._advance(dt)  # warm-up: compiles
+            wp.synchronize_device(a.device)
+            v = s.velocity
+            n0, i0 = getattr(v, "solves", 0), getattr(v, "iterations_total", 0)
+            ts = []
+            for _ in range(a.steps):
+                t0 = time.perf_counter()
+                s._advance(dt)
+                wp.synchronize_device(a.device)
+                ts.append(time.perf_counter() - t0)
+            ms = 1e3 * float(np.median(ts))
+            its = (getattr(v, "iterations_total", 0) - i0) / max(1, getattr(v, "solves", 0) - n0)
+            if lam == 1.0:
+                base[mspec] = ms
+            rows.append(dict(mesh=mspec, nodes=s.model.n_nodes, lam=lam, solve=v.name, dt=dt, iterations=round(its, 2),
+                             ms_per_step=round(ms, 2), device=a.device))
+            print(rows[-1], flush=True)
+    for r in rows:
+        r["ratio_to_lambda1"] = round(r["ms_per_step"] / base[r["mesh"]], 2) if r["mesh"] in base else float("nan")
+    write_csv(out / "lambda_cost.csv", rows)
+    lines = [f"# Cost of lambda != 1 ({a.device}, fp64, neo-Hookean G = 0.1, RK2 at the explicit estimate, "
+             f"{a.steps} steps)", "", "| mesh | nodes | lambda | solve | dt | GMRES iterations / solve | ms / step | "
+             "/ lambda = 1 |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines += [f"| {r['mesh']} | {r['nodes']} | {r['lam']:g} | {r['solve']} | {r['dt']:.3g} | {r['iterations']} | "
+              f"{r['ms_per_step']} | {r['ratio_to_lambda1']} |" for r in rows]
+    (out / "lambda_cost.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
