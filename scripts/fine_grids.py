@@ -3,7 +3,8 @@
     python scripts/fine_grids.py --device cuda:0 --cases all --meshes latlong:64x32,geodesic:4 --out docs/fine_grids
     python scripts/fine_grids.py --cases neo-hookean:0.1 --meshes latlong:64x32,latlong-x:64x32,geodesic:4
 
-A case is LAW:G (seed, neo-hookean, skalak) or LAW:G:bBETA (with membrane.bending = BETA); a mesh is latlong:NxM (poles on the vorticity axis, the
+A case is LAW:G (seed, neo-hookean, skalak), LAW:G:bBETA (with membrane.bending = BETA) or LAW:G:lLAMBDA
+(flow.viscosity_ratio = LAMBDA); a mesh is latlong:NxM (poles on the vorticity axis, the
 seed's), latlong-x:NxM (the same grid with its poles on the x axis: the discriminating test of
 docs/method.md), or geodesic:S. Every run writes OUT/<case>_<mesh>.h5 with dt = "auto"; a file that
 exists is resumed (`warpcapsule resume`), so long runs continue across calls. For a run that stops,
@@ -40,7 +41,14 @@ def mesh_keys(spec: str) -> dict:
 
 def scene_for(case: str, mspec: str, t_end: float):
     law, G, *rest = case.split(":")
-    keys = {"membrane.bending": float(rest[0].lstrip("b"))} if rest else {}
+    keys = {}
+    for r in rest:  # bBETA: membrane.bending; lLAMBDA: flow.viscosity_ratio
+        if r.startswith("b"):
+            keys["membrane.bending"] = float(r[1:])
+        elif r.startswith("l"):
+            keys["flow.viscosity_ratio"] = float(r[1:])
+        else:
+            raise SystemExit(f"case {case!r}: after LAW:G come bBETA (bending) or lLAMBDA (viscosity ratio)")
     keys.update({"membrane.law": law, "membrane.G": float(G), "time.t_end": t_end, "time.dt": "auto",
                  "time.integrator": "rk23", "output.interval": 0.25, "output.frames": True, **mesh_keys(mspec)})
     if law == "skalak":

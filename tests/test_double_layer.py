@@ -153,3 +153,20 @@ def test_relaxation_times_against_the_lambda_theory():
             t = stability.l2_relaxation_times(m, stability.linearised_velocity(m) * 0.05)
             err.append(t.max() / slow - 1)
         assert 0 < err[1] < 0.05 and err[0] / err[1] > 2.5, (lam, err)
+
+
+def test_fp32_solve_converges_and_is_close_to_fp64():
+    """fp32 kernels (the GMRES itself in fp64 on the host, tolerance raised to 3e-6): the velocity at
+    rest within 1e-5 of fp64's (lambda = 5, s = 2)."""
+    u = {}
+    for prec in ("fp64", "fp32"):
+        m = Model.from_scene(sc.from_dict({"capsule": {"mesh": "geodesic", "subdivisions": 2},
+                                           "membrane": {"law": "neo-hookean", "G": 0.1},
+                                           "flow": {"viscosity_ratio": 5.0}}), precision=prec)
+        m.flow.set_time(0.0)
+        v = m.velocity()
+        out = m.zeros(m.types.vec3, m.n_nodes)
+        v(m.vectors(m.X), out)
+        u[prec] = out.numpy().astype(np.float64)
+        assert v.residual <= v.tol
+    np.testing.assert_allclose(u["fp32"], u["fp64"], atol=1e-5 * np.abs(u["fp64"]).max())

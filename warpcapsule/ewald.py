@@ -84,9 +84,14 @@ def parameters(tol: float, rc: float):
 class Ewald:
     """The periodic Stokeslet sum, arrays allocated once for n_targets and n_sources.
 
-    rc: the real-space cutoff (default: about 60 sources within it at the mean source density, at most
+    rc: the real-space cutoff (default: about 200 sources within it at the mean source density, at most
     half the smallest face distance). `evaluate(xt, xs, q, out)` writes out = far (see the module
     docstring); `count` holds the real-space pairs per target of the last evaluation."""
+
+    # the default cutoff's mean number of sources: the cost balance measured at 16k sources on the CPU
+    # (one evaluation at tol 1e-8: 2.27, 0.88, 0.67, 0.81 s with 60, 120, 240, 480; 1e-6: 0.87, 0.50,
+    # 0.49, 0.64 s), the real space's 27 image queries per node costing more than its pairs there
+    NEIGHBOURS = 200.0
 
     def __init__(self, device, scalar, n_targets: int, n_sources: int, box, tol: float = 1e-8,
                  rc: float | None = None, strain: float = 0.0):
@@ -99,7 +104,7 @@ class Ewald:
         lat = Lattice.at_strain(self.box, strain)
         if rc is None:
             rho = n_sources / lat.volume
-            rc = min((60.0 / (rho * 4.0 * math.pi / 3.0)) ** (1.0 / 3.0), 0.5 * lat.widths.min())
+            rc = min((self.NEIGHBOURS / (rho * 4.0 * math.pi / 3.0)) ** (1.0 / 3.0), 0.5 * lat.widths.min())
         self.rc = float(rc)
         self.xi, self.kmax = parameters(self.tol, self.rc)
         z = lambda dt, n: wp.zeros(n, dtype=dt, device=device)  # noqa: E731

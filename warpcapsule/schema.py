@@ -223,7 +223,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
                    check=_box),
         "ewald_tol": Key(1e-8, NUM, "periodic: the Ewald sum's relative truncation error (sets the splitting, the "
                          "cutoff's error and the Fourier grid)", check=_between(1e-14, 1e-2)),
-        "ewald_rc": Key("auto", (str, int, float), 'periodic: the real-space cutoff (units a), or "auto" (about 60 '
+        "ewald_rc": Key("auto", (str, int, float), 'periodic: the real-space cutoff (units a), or "auto" (about 200 '
                         "sources within it, at most half the box's smallest width)", check=_ewald_rc),
     },
     "time": {

@@ -149,7 +149,9 @@ class GMRESSolve(ExplicitSolve):
         self.lam = lam
         self.kappa = (1.0 - lam) / (1.0 + lam)
         self.scale = 2.0 / (1.0 + lam)
-        self.tol = float(model.scene.numerics.gmres_tol)
+        # fp32 kernels: the double layer's round-off floors the residual near 1e-6, so the tolerance is at least 3e-6
+        self.tol = float(model.scene.numerics.gmres_tol) if model.scalar.__name__ == "float64" else \
+            max(float(model.scene.numerics.gmres_tol), 3e-6)
         self.k_dl = double_layer.build(model.scalar)
         T, n = model.types, model.n_nodes
         self.area, self.normal = model.zeros(model.scalar, n), model.zeros(T.vec3, n)
