@@ -53,17 +53,28 @@ def build(scalar):
         y[i] = s * a
 
     @wp.kernel(module="unique")
-    def real_space(grid: wp.uint64, xt: wp.array(dtype=vec3), ys: wp.array(dtype=vec3), q: wp.array(dtype=vec3),
-                   shifts: wp.array(dtype=vec3), xi: scalar, rc: scalar, u: wp.array(dtype=vec3),
-                   count: wp.array(dtype=int)):
-        """u[i] = sum over images t and sources j with 0 < |x_i - y_j - t| < rc of S^R . q_j."""
+    def real_space(grid: wp.uint64, xt: wp.array(dtype=vec3), ft: wp.array(dtype=vec3), ys: wp.array(dtype=vec3),
+                   q: wp.array(dtype=vec3), shifts: wp.array(dtype=vec3), shift_n: wp.array(dtype=vec3),
+                   widths: vec3, xi: scalar, rc: scalar, u: wp.array(dtype=vec3), count: wp.array(dtype=int)):
+        """u[i] = sum over images t and sources j with 0 < |x_i - y_j - t| < rc of S^R . q_j. An image
+        shift n whose cell lies further than rc from the target (in each lattice direction, the
+        fractional distance of ft - n from [0, 1) times the face distance) is skipped unqueried."""
         i = wp.tid()
         p = xt[i]
+        f = ft[i]
         acc = vec3(zero, zero, zero)
         n = int(0)
         rc2 = rc * rc
         rq = rc * scalar(1.0001)
         for s in range(shifts.shape[0]):
+            g = f - shift_n[s]
+            far = False
+            for k in range(3):
+                d = wp.max(zero, wp.max(-g[k], g[k] - one))
+                if d * widths[k] > rc:
+                    far = True
+            if far:
+                continue
             c = p - shifts[s]
             query = wp.hash_grid_query(grid, c, rq)
             j = int(0)
@@ -89,6 +100,6 @@ def launch_wrap(k, x, a_inv, a, frac, y):
     wp.launch(k.wrap, dim=x.shape[0], device=x.device, inputs=[x, a_inv, a], outputs=[frac, y])
 
 
-def launch_real_space(k, grid, xt, ys, q, shifts, xi, rc, u, count):
-    wp.launch(k.real_space, dim=xt.shape[0], device=xt.device, inputs=[grid, xt, ys, q, shifts, xi, rc],
-              outputs=[u, count])
+def launch_real_space(k, grid, xt, ft, ys, q, shifts, shift_n, widths, xi, rc, u, count):
+    wp.launch(k.real_space, dim=xt.shape[0], device=xt.device,
+              inputs=[grid, xt, ft, ys, q, shifts, shift_n, widths, xi, rc], outputs=[u, count])

@@ -65,11 +65,15 @@ class Lattice:
     def at_strain(cls, box, strain: float) -> "Lattice":
         return cls(box, strain * box[1])
 
-    def shifts(self, rc: float) -> np.ndarray:
-        """Image shifts n A that can bring a wrapped source within rc of a wrapped target."""
+    def shift_vectors(self, rc: float) -> np.ndarray:
+        """The integer lattice vectors n (as reals) whose image shifts n A can bring a wrapped source
+        within rc of a wrapped target."""
         m = [int(math.floor(1.0 + rc / w)) for w in self.widths]
-        n = np.stack(np.meshgrid(*[np.arange(-k, k + 1) for k in m], indexing="ij"), -1).reshape(-1, 3)
-        return n.astype(np.float64) @ self.A
+        return np.stack(np.meshgrid(*[np.arange(-k, k + 1) for k in m], indexing="ij"), -1).reshape(-1, 3).astype(float)
+
+    def shifts(self, rc: float) -> np.ndarray:
+        """The image shifts n A (rows)."""
+        return self.shift_vectors(rc) @ self.A
 
 
 def parameters(tol: float, rc: float):
@@ -123,7 +127,10 @@ class Ewald:
     def set_strain(self, strain: float):
         """Shear the lattice to the accumulated strain (Lees-Edwards); precomputes the Fourier multipliers."""
         self.lattice = lat = Lattice.at_strain(self.box, strain)
-        self.shifts = wp.array(lat.shifts(self.rc), dtype=self.T.vec3, device=self.device)
+        n = lat.shift_vectors(self.rc)
+        self.shifts = wp.array(n @ lat.A, dtype=self.T.vec3, device=self.device)
+        self.shift_n = wp.array(n, dtype=self.T.vec3, device=self.device)
+        self.widths = self.T.vec3(*lat.widths)
         self.a_mat = self.T.mat33(*lat.A.ravel())
         self.a_inv = self.T.mat33(*lat.A_inv.ravel())
         nmax = [int(math.ceil(self.kmax * np.linalg.norm(a) / (2 * math.pi))) for a in lat.A]
@@ -144,8 +151,8 @@ class Ewald:
         kew.launch_wrap(k, xs, self.a_inv, self.a_mat, self.frac_s, self.y_s)
         kew.launch_wrap(k, xt, self.a_inv, self.a_mat, self.frac_t, self.y_t)
         self.grid.build(self.y_s, self.rc)
-        kew.launch_real_space(k, self.grid.id, self.y_t, self.y_s, q, self.shifts, self.scalar(self.xi),
-                              self.scalar(self.rc), out, self.count)
+        kew.launch_real_space(k, self.grid.id, self.y_t, self.frac_t, self.y_s, q, self.shifts, self.shift_n, self.widths,
+                              self.scalar(self.xi), self.scalar(self.rc), out, self.count)
 
     def fourier(self, q) -> np.ndarray:
         """The Fourier part at the targets (host arrays; frac_* from the last real_space call)."""
