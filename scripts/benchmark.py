@@ -327,6 +327,12 @@ def main(argv=None):
                     help="part A cases instead of the default list: KxNxM,... (K capsules of an NxM grid), e.g. 16x64x32")
     a = ap.parse_args(argv)
     wp.init()
+    if not a.no_torch and "A" in a.parts and wp.get_device(a.device).is_cuda:
+        import importlib.util
+
+        if importlib.util.find_spec("torch") is None:  # part A's PyTorch comparison (pykeops is tried per case)
+            raise SystemExit('benchmark.py part A on a GPU compares with PyTorch and pykeops: pip install '
+                             '"warpcapsule[bench]" (or pass --no-torch)')
     peaks = {k: v for k, v in (("fp32", a.peak_fp32), ("fp64", a.peak_fp64)) if v}
     rows = []
     if a.small:

@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -47,10 +48,10 @@ def test_every_bundled_scene_runs(name, tmp_path):
     assert rc == 0
 
 
-def test_stopped_run_exits_3_with_advice(capsys):
+def test_stopped_run_exits_3_with_advice(capsys, tmp_path):
     rc = cli.main(["run", "--set", "membrane.G=0.0025", "--set", "time.integrator=rk2", "--set", "time.dt=0.004",
                    "--set", "time.check_dt=false",
-                   "--set", "time.t_end=0.2", "-q"])
+                   "--set", "time.t_end=0.2", "-q", "-o", str(tmp_path / "s.h5")])
     assert rc == 3
     err = capsys.readouterr().err
     assert "stopped:" in err and "smaller time.dt" in err
@@ -73,7 +74,10 @@ def test_report_writes_the_files_it_names(tmp_path, capsys):
 
 def test_pyproject_installs_every_package():
     """A non-editable install (the README's first command) carries every subpackage of warpcapsule."""
-    import tomllib
+    try:
+        import tomllib
+    except ModuleNotFoundError:
+        import tomli as tomllib
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
@@ -93,3 +97,30 @@ def test_banner_names_each_capsules_membrane():
     s = s.replace(**{"capsule.1.membrane.G": 0.2, "capsule.2.membrane.bending": 0.01})
     assert wcli.membranes_line(s) == ("capsule 0: law neo-hookean, G = 0.05; capsule 1: law neo-hookean, G = 0.2; "
                                       "capsule 2: law neo-hookean, G = 0.05, bending 0.01")
+
+
+def test_version_default_output_and_outcome(tmp_path, monkeypatch, capsys):
+    """--version answers; a run without -o writes <scene>.h5 in the working folder and never replaces
+    one (default-1.h5 next); the end of a run says whether it settled."""
+    from warpcapsule import __version__
+
+    with pytest.raises(SystemExit) as e:
+        cli.main(["--version"])
+    assert e.value.code == 0 and __version__ in capsys.readouterr().out
+    monkeypatch.chdir(tmp_path)
+    for name in ("default.h5", "default-1.h5"):
+        assert cli.main(["run", "--set", "time.t_end=0.05", "--set", "capsule.grid=[8, 4]", "-q"]) == 0
+        out = capsys.readouterr().out
+        assert f"writing {name}" in out and (tmp_path / name).exists()
+        assert "outcome: " in out
+
+
+def test_source_tree_imports_as_it_stands():
+    """In a clone's root (the source tree first on sys.path, no install) warpcapsule.kernels resolves
+    to the top-level kernels/ folder."""
+    root = Path(__file__).resolve().parents[1]
+    code = ("import sys; sys.path.insert(0, %r); import warpcapsule.simulation, warpcapsule.kernels as k; "
+            "print(k.__file__)" % str(root))
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=str(root.parent))
+    assert r.returncode == 0, r.stderr
+    assert Path(r.stdout.strip()).resolve() == root / "kernels" / "__init__.py"

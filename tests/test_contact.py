@@ -179,7 +179,10 @@ def test_per_capsule_membrane():
     b = s.replace(**{"capsule.1.membrane.bending": 0.05})
     bend = mdl.Model.from_scene(b).velocity().forces.bending
     assert bend is not None and list(bend.kappa_capsule) == [0.0, 0.05 / 0.05]
-    import tomllib
+    try:
+        import tomllib
+    except ModuleNotFoundError:
+        import tomli as tomllib
 
     assert sc.from_dict(tomllib.loads(b.to_toml())).membranes() == b.membranes()  # the file says it back
 

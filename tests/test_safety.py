@@ -147,12 +147,12 @@ def test_a_crash_is_a_failed_run_with_its_reason(tmp_path):
     assert len(run.t) == 2  # the frames before the crash
 
 
-def test_checks_run_at_every_frame_and_the_last_step(capsys):
+def test_checks_run_at_every_frame_and_the_last_step(capsys, tmp_path):
     """checks.every = 100 no longer lets a folding run finish: a check runs at every frame (and at the
     last step) whatever checks.every says."""
     rc = cli.main(["run", "--set", "membrane.G=0.0025", "--set", "time.integrator=rk2", "--set", "time.dt=0.004",
                    "--set", "time.check_dt=false",
-                   "--set", "time.t_end=0.2", "--set", "checks.every=100", "-q"])
+                   "--set", "time.t_end=0.2", "--set", "checks.every=100", "-q", "-o", str(tmp_path / "c.h5")])
     assert rc == 3 and "folded" in capsys.readouterr().err
 
 

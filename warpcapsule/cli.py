@@ -76,13 +76,17 @@ def cmd_run(args) -> int:
     scene, path = load_scene(args)
     mdl.check_precision(args.precision)
     mdl.check_device(args.device)
+    if args.output is None:  # a run always keeps its result: <scene>.h5 here, numbered, never an existing file
+        args.output = default_output(args.scene)
+        print(f"no -o given: writing {args.output}")
     if args.output is not None:
         n = sum(mesh.node_count(c) for c in scene.capsules)
         output.check_output_path(args.output, args.overwrite, protect=[path] if path.exists() else [],
                                  need_bytes=output.estimate_bytes(scene, n))
     model = mdl.Model.from_scene(scene, device=args.device, precision=args.precision, force=args.force)
     if args.precision == "fp32":
-        print("precision fp32: single-precision kernels; see docs/accuracy for the measured error against fp64")
+        print("precision fp32: single-precision kernels; the measured error against fp64 is in docs/method.md "
+              "and docs/convergence (warpcapsule convergence --precisions fp64,fp32 measures it for a scene)")
     meshes = ", ".join(sorted({mesh.MESHES.get(c.mesh).label(c) for c in scene.capsules}))
     print(f"warpcapsule run {path}: {model.mesh.n_capsules} capsule(s), mesh {meshes} ({model.n_nodes} nodes), "
           f"{membranes_line(scene)}, forces {scene.membrane.forces}, "
@@ -91,6 +95,16 @@ def cmd_run(args) -> int:
     s = sim.Simulation(model, path=args.output, progress=not args.quiet, meta={"scene_path": str(path)},
                        overwrite=args.overwrite)
     return _finish(s, args.output)
+
+
+def default_output(scene_arg) -> str:
+    """<scene name>.h5 in the working folder, or <name>-1.h5, -2, ... when that exists."""
+    stem = Path(scene_arg).stem if scene_arg else "default"
+    name, k = f"{stem}.h5", 0
+    while Path(name).exists():
+        k += 1
+        name = f"{stem}-{k}.h5"
+    return name
 
 
 def membranes_line(scene) -> str:
@@ -128,6 +142,14 @@ def _finish(s, output) -> int:
         if d:
             print(f"{tag}D_xy = {d['D_xy'][c]:.4f}, theta = {d['theta'][c] / math.pi:.4f} pi, "
                   f"volume = {d['volume'][c]:.5f}, area = {d['area'][c]:.5f}")
+    outcome = getattr(s, "outcome", None) or []
+    if outcome:
+        words = {"steady": "steady", "periodic": "periodic (tank-treading or swinging)", "unsettled": "not settled",
+                 "elongating": "still elongating"}
+        print("outcome: " + "; ".join((f"capsule {c} " if nc > 1 else "") + words.get(o, o)
+                                      for c, o in enumerate(outcome))
+              + ("" if all(o in ("steady", "periodic") for o in outcome) else
+                 " (no steady state by the end: a longer time.t_end, or see checks.steady_window)"))
     if output:
         print(f"wrote {output} ({r.frames} frames)")
     if r.status != "completed":
@@ -266,9 +288,14 @@ def cmd_convergence(args) -> int:
 
 
 def main(argv=None) -> int:
+    from . import init_warp
     from . import scene as sc
 
+    init_warp()
+    from . import __version__
+
     p = argparse.ArgumentParser(prog="warpcapsule", description=__doc__.split("\n")[0])
+    p.add_argument("--version", action="version", version=f"warpcapsule {__version__}")
     sub = p.add_subparsers(dest="cmd", required=True)
 
     def scene_args(q, device=True):

@@ -20,7 +20,10 @@ import datetime as _dt
 import json
 import os
 import shutil
-import tomllib
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10: the backport
+    import tomli as tomllib
 from dataclasses import dataclass
 from pathlib import Path
 

@@ -14,7 +14,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10: the backport
+    import tomli as tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any

@@ -279,7 +279,11 @@ class Simulation:
         if self._bar is not None:
             self._bar.update(h)
             if final is not None:
-                self._bar.set_postfix(D_xy=f"{final['D_xy'][0]:.4f}", steps=st.step)
+                D = np.atleast_1d(final["D_xy"])
+                if D.size == 1:
+                    self._bar.set_postfix(D_xy=f"{D[0]:.4f}", steps=st.step)
+                else:  # several capsules: the range over them
+                    self._bar.set_postfix(D_xy=f"{D.min():.4f}-{D.max():.4f}", steps=st.step)
         return final
 
     def _check_interrupt(self):
