@@ -29,7 +29,7 @@ def build(scalar):
     C = common.build(scalar)
     T = C.types
     vec3, mat33 = T.vec3, T.mat33
-    zero, one, two = scalar(0.0), scalar(1.0), scalar(2.0)
+    zero, one = scalar(0.0), scalar(1.0)
     two_over_sqrt_pi = scalar(1.1283791670955126)
 
     @wp.func
@@ -92,7 +92,6 @@ def build(scalar):
         i = wp.tid()
         out[i] = out[i] + s * a[i]
 
-    del two
     return SimpleNamespace(wrap=wrap, real_space=real_space, add_scaled=add_scaled, real_part=real_part)
 
 
@@ -103,3 +102,8 @@ def launch_wrap(k, x, a_inv, a, frac, y):
 def launch_real_space(k, grid, xt, ft, ys, q, shifts, shift_n, widths, xi, rc, u, count):
     wp.launch(k.real_space, dim=xt.shape[0], device=xt.device,
               inputs=[grid, xt, ft, ys, q, shifts, shift_n, widths, xi, rc], outputs=[u, count])
+
+
+def launch_add_scaled(k, a, s, out):
+    """out += s a."""
+    wp.launch(k.add_scaled, dim=out.shape[0], device=out.device, inputs=[a, s], outputs=[out])

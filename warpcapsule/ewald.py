@@ -172,8 +172,7 @@ class Ewald:
         """out = sum_j S_per(x_i - y_j) . q_j (a source on a target contributes its smooth part only)."""
         self.real_space(xt, xs, q, out)
         self.u_four.assign(self.fourier(q).astype(np.float64 if self.scalar == wp.float64 else np.float32))
-        wp.launch(self.k.add_scaled, dim=out.shape[0], device=self.device, inputs=[self.u_four, self.scalar(1.0)],
-                  outputs=[out])
+        kew.launch_add_scaled(self.k, self.u_four, self.scalar(1.0), out)
         return out
 
     def self_term(self) -> float:
