@@ -3,6 +3,17 @@
 Reproduces Pozrikidis (1995), J. Fluid Mech. 297, 123-152, and goes beyond it. Names from the paper:
 G = mu k a / (E h) (dimensionless shear rate), D_xy (Taylor deformation of the xy-trace), lam
 (viscosity ratio), theta (inclination), Sigma (particle stress tensor).
+
+The Python API (docs/api.md; what `warpcapsule run` does, in three lines):
+
+    import warpcapsule as wc
+    sim = wc.simulate(wc.load_scene("default", {"membrane.G": 0.1}), output="out.h5")
+    D = sim.series("D_xy")                      # at every frame; sim.series("t") the times
+
+  load_scene(name_or_path="default", overrides=None) -> Scene   a bundled scene or a TOML file, validated
+  simulate(scene, output=None, device="cpu", precision="fp64", progress=False) -> Simulation (already run)
+  read_run(path) -> Run            a run's file: .t, .D_xy, .theta, .diagnostics, .attrs, .scene
+  Scene, Simulation, Model, SceneError; the modules theory, placement, report (write_report)
 """
 
 import os as _os
@@ -64,3 +75,52 @@ def init_warp():
         _os.dup2(saved, fd)
         _os.close(saved)
         _os.close(null)
+
+
+def load_scene(scene: str = "default", overrides: dict | None = None):
+    """A validated Scene from a bundled scene's name or a TOML file's path, with dotted overrides
+    ({"membrane.G": 0.1, "capsule.grid": [32, 16]}); a SceneError names a bad field."""
+    from . import scene as _sc
+    from .cli import resolve_scene
+
+    _, text = resolve_scene(scene)
+    return _sc.load(text=text, overrides=dict(overrides or {}))
+
+
+def simulate(scene, output=None, device: str = "cpu", precision: str = "fp64", progress: bool = False,
+             overwrite: bool = False):
+    """Run a scene to its end; returns the Simulation (its .result a RunResult: status, reason, steps, t,
+    wall_time; .series(name, capsule) the frame values; .last_frame). output: an HDF5 path (None keeps
+    nothing on disk); an existing file is refused unless overwrite."""
+    from . import output as _out
+    from .model import Model
+    from .simulation import Simulation
+
+    init_warp()
+    if output is not None:
+        _out.check_output_path(output, overwrite)
+    sim = Simulation(Model.from_scene(scene, device=device, precision=precision), path=output, progress=progress,
+                     overwrite=overwrite)
+    sim.result = sim.run()
+    return sim
+
+
+_LAZY = {"Scene": ("scene", "Scene"), "SceneError": ("errors", "SceneError"), "Simulation": ("simulation", "Simulation"),
+         "Model": ("model", "Model"), "read_run": ("output", "read_run"), "theory": ("theory", None),
+         "placement": ("placement", None), "report": ("report", None)}
+
+__all__ = ["load_scene", "simulate", "init_warp", "__version__", *_LAZY]
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        mod, attr = _LAZY[name]
+        m = importlib.import_module(f".{mod}", __name__)
+        return m if attr is None else getattr(m, attr)
+    raise AttributeError(f"module 'warpcapsule' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(list(globals()) + list(_LAZY))
