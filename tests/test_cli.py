@@ -124,3 +124,14 @@ def test_source_tree_imports_as_it_stands():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=str(root.parent))
     assert r.returncode == 0, r.stderr
     assert Path(r.stdout.strip()).resolve() == root / "kernels" / "__init__.py"
+
+
+def test_report_of_several_capsules(tmp_path, capsys):
+    """Every capsule is drawn and tabulated; the summary says whether the run settled."""
+    out = tmp_path / "p.h5"
+    assert cli.main(["run", "pair", "--set", "time.t_end=0.1", "--set", "capsule.0.subdivisions=1", "-q",
+                     "--set", "capsule.1.subdivisions=1", "-o", str(out)]) in (0,)
+    capsys.readouterr()
+    assert cli.main(["report", str(out), "--out", str(tmp_path / "rep")]) == 0
+    text = (tmp_path / "rep" / "summary.md").read_text()
+    assert "| 1 |" in text and "state at the end:" in text

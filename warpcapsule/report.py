@@ -23,6 +23,12 @@ from .errors import SceneError
 from .output import read_run
 
 
+def mesh_label(c) -> str:
+    from .mesh import MESHES
+
+    return MESHES.get(c.mesh).label(c)
+
+
 def late(t, y, window=1.0):
     sel = t >= t[-1] - window
     return float(np.mean(y[sel])), float(np.max(y[sel]) - np.min(y[sel]))
@@ -63,9 +69,21 @@ def write_report(path, out=None) -> list:
     def col(a):
         return a if one else a[:, 0]
 
+    nc = 1 if one else np.shape(run.D_xy)[1]
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
-    ax[0].plot(t, col(run.D_xy), label=f"G = {G:g}")
-    ax[1].plot(t, col(run.theta) / np.pi)
+    # theta of the undeformed sphere at t = 0 is undefined (the trace is a circle): not drawn
+    th_ok = slice(1, None) if sphere and len(t) > 1 else slice(None)
+    if nc == 1:
+        ax[0].plot(t, col(run.D_xy), label=f"G = {G:g}")
+        ax[1].plot(t[th_ok], col(run.theta)[th_ok] / np.pi)
+    else:  # every capsule (the theory lines below are capsule 0's membrane's)
+        for c in range(nc):
+            ax[0].plot(t, run.D_xy[:, c], lw=0.9, label=f"capsule {c}" if nc <= 8 else None)
+            ax[1].plot(t[th_ok], run.theta[th_ok, c] / np.pi, lw=0.9)
+    grid = ", ".join(sorted({mesh_label(c) for c in scene.capsules}))
+    fig.suptitle(f"{path.name}: {nc} capsule(s), {grid}, {law}, G = {G:g}, forces {scene.membrane.forces}"
+                 + (f", lambda = {scene.flow.viscosity_ratio:g}" if scene.flow.viscosity_ratio != 1 else ""),
+                 fontsize=9)
     if sphere and len(t) > 1:
         tt = np.linspace(0, t[-1], 200)
         if not bent:
@@ -73,7 +91,8 @@ def write_report(path, out=None) -> list:
         elif pre == 0 and mem.spontaneous_curvature in ("rest", 0.0):  # what theory.D_steady_bending covers
             ax[0].axhline(theory.D_steady_bending(G, law, C, mem.bending, mem.spontaneous_curvature), color="k", ls=":",
                           lw=0.8, label="first-order steady D with bending")
-        ax[1].axhline(0.25, color="k", ls=":", lw=0.8)
+        ax[1].axhline(0.25, color="k", ls=":", lw=0.8, label="pi/4 (first order)")
+        ax[1].legend(fontsize=7)
     ax[0].set_xlabel("kt")
     ax[0].set_ylabel("D_xy")
     ax[0].legend()
@@ -85,7 +104,13 @@ def write_report(path, out=None) -> list:
     plt.close(fig)
     written.append(p)
 
+    outcome = str(run.attrs.get("outcome", ""))
+    words = {"steady": "steady", "periodic": "periodic", "unsettled": "transient (not settled)",
+             "elongating": "transient (still elongating)"}
+    settled = ", ".join((f"capsule {c}: " if nc > 1 else "") + words.get(o, o)
+                        for c, o in enumerate(outcome.split(","))) if outcome else "not classified"
     lines = [f"# Run report: {path.name}", "", f"status: **{run.status}** {run.attrs.get('reason', '')}",
+             f"state at the end: **{settled}** (the means of D_xy and theta over the last two checks.steady_window)",
              f"device {run.attrs.get('device')}, {run.attrs.get('precision')}, wall time "
              f"{float(run.attrs.get('wall_time', np.nan)):.1f} s, {int(run.attrs.get('steps', 0))} steps",
              "", "| quantity | final | mean over the last kt | spread over the last kt |", "| --- | --- | --- | --- |"]
@@ -96,6 +121,13 @@ def write_report(path, out=None) -> list:
             m, s = late(t, y)
             name = "theta / pi" if k == "theta" else k
             lines.append(f"| {name} | {y[-1]:.5g} | {m:.5g} | {s:.2g} |")
+    if nc > 1 and len(t):  # the table above is capsule 0's: every capsule's final values
+        lines += ["", "| capsule | D_xy | theta / pi | volume | centroid (a) |", "| --- | --- | --- | --- | --- |"]
+        cen = run.diagnostics.get("centroid")
+        for c in range(nc):
+            cc = "" if cen is None else ", ".join(f"{v:.3f}" for v in np.asarray(cen)[-1, c])
+            lines.append(f"| {c} | {run.D_xy[-1, c]:.5g} | {run.theta[-1, c] / np.pi:.5g} | "
+                         f"{np.asarray(run.diagnostics['volume'])[-1, c]:.6g} | {cc} |")
 
     if "eta_r" in run.diagnostics and len(t) > 10:  # a periodic box: the bulk stress over the second half
         lines += ["", f"Bulk stress of the periodic box over kt >= {t[-1] / 2:.3g} (mean and standard error of 5 "
