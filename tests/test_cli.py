@@ -4,6 +4,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 import pytest
 
 from warpcapsule import cli
@@ -135,3 +137,45 @@ def test_report_of_several_capsules(tmp_path, capsys):
     assert cli.main(["report", str(out), "--out", str(tmp_path / "rep")]) == 0
     text = (tmp_path / "rep" / "summary.md").read_text()
     assert "| 1 |" in text and "state at the end:" in text
+
+
+@pytest.mark.parametrize("fmt", ["vtu", "xdmf"])
+def test_export_opens_in_meshio(fmt, tmp_path, capsys, monkeypatch):
+    """warpcapsule export writes what meshio (hence ParaView) reads back: the deformed surface of each
+    frame (vtu) or the displacement on the rest surface (xdmf), with the per-node fields."""
+    meshio = pytest.importorskip("meshio")
+    out = tmp_path / "r.h5"
+    assert cli.main(["run", "--set", "time.t_end=0.1", "--set", "capsule.grid=[8, 4]", "--set", "output.every=5",
+                     "--set", "output.fields=true", "-q", "-o", str(out)]) == 0
+    capsys.readouterr()
+    assert cli.main(["export", str(out), "--format", fmt, "--out", str(tmp_path / "e")]) == 0
+    from warpcapsule.output import read_run
+
+    run = read_run(out)
+    x_last = run.frame("x", -1)
+    if fmt == "vtu":
+        files = sorted((tmp_path / "e").glob("*.vtu"))
+        assert len(files) == run.n_frames and (tmp_path / "e" / "r.pvd").exists()
+        m = meshio.read(files[-1])
+        np.testing.assert_allclose(m.points, x_last, rtol=0, atol=1e-12)
+        assert "T_max" in m.point_data and "capsule" in m.point_data
+        area = 0.5 * np.linalg.norm(np.cross(m.points[m.cells[0].data[:, 1]] - m.points[m.cells[0].data[:, 0]],
+                                             m.points[m.cells[0].data[:, 2]] - m.points[m.cells[0].data[:, 0]]), axis=1)
+        assert abs(area.sum() / (4 * np.pi) - 1) < 0.15  # each surface covered once (both splits: twice that)
+    else:
+        assert (tmp_path / "e" / "r.h5").exists()
+        monkeypatch.chdir(tmp_path / "e")  # meshio's reader opens the HDF5 file relative to the working folder
+        with meshio.xdmf.TimeSeriesReader("r.xdmf") as r:
+            points, cells = r.read_points_cells()
+            steps = [r.read_data(k) for k in range(r.num_steps)]
+        assert len(steps) == run.n_frames
+        np.testing.assert_allclose(points + steps[-1][1]["displacement"], x_last, atol=1e-12)
+
+
+def test_export_refuses_a_run_without_positions(tmp_path, capsys):
+    out = tmp_path / "r.h5"
+    assert cli.main(["run", "--set", "time.t_end=0.05", "--set", "capsule.grid=[8, 4]", "--set", "output.frames=false",
+                     "-q", "-o", str(out)]) == 0
+    capsys.readouterr()
+    assert cli.main(["export", str(out)]) == 2
+    assert "output.frames = true" in capsys.readouterr().err

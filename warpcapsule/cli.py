@@ -208,6 +208,15 @@ def cmd_report(args) -> int:
     return 0
 
 
+def cmd_export(args) -> int:
+    from . import export
+
+    files = export.export(args.run, args.format, args.out)
+    print(f"wrote {len(files)} files in {files[0].parent}" + (f" (open {files[-1].name})" if args.format == "vtu" else
+                                                              f" (open {files[0].name})"))
+    return 0
+
+
 def cmd_critical(args) -> int:
     from . import critical
     from .errors import SceneError
@@ -333,6 +342,12 @@ def main(argv=None) -> int:
     q.add_argument("run", help="OUT.h5 of a run")
     q.add_argument("--out", default=None, help="folder for the report (default: OUT_report/ beside OUT.h5)")
     q.set_defaults(func=cmd_report)
+
+    q = sub.add_parser("export", help="the run's moving surfaces for ParaView/VisIt (meshio: vtu series + .pvd, or xdmf)")
+    q.add_argument("run", help="OUT.h5 of a run (with output.frames = true)")
+    q.add_argument("--format", default="vtu", help="vtu (one file per frame and a .pvd collection) or xdmf")
+    q.add_argument("--out", default=None, help="folder (default: OUT_<format>/ beside OUT.h5)")
+    q.set_defaults(func=cmd_export)
 
     q = sub.add_parser("critical-G", help="bracket the G above which no steady shape is reached")
     scene_args(q)
