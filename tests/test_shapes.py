@@ -85,4 +85,4 @@ def test_relaxation_time_of_a_slightly_deformed_sphere():
     s.run()
     fit = relaxation.fit_relaxation(s.series("t"), s.series("D_xy"), 0.0, ts, G)
     np.testing.assert_allclose(fit.tau, 12.08, rtol=0.05)
-    assert fit.residual < 1e-3
+    assert fit.residual < 1e-3 and 0 < fit.tau_err < 0.01 * fit.tau  # curve_fit's standard error

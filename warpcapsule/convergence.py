@@ -50,13 +50,9 @@ def richardson(values, hs):
     lo, hi = 0.05, 12.0
     if g(lo) * g(hi) > 0:
         return float("nan"), float("nan")
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if g(lo) * g(mid) <= 0:
-            hi = mid
-        else:
-            lo = mid
-    p = 0.5 * (lo + hi)
+    from scipy.optimize import brentq
+
+    p = brentq(g, lo, hi, xtol=1e-14, rtol=4 * np.finfo(float).eps)
     return f3 - d2 / ((h2 / h3) ** p - 1.0), p
 
 

@@ -3,8 +3,9 @@
 With the shear stopped at t_stop, a deformed capsule relaxes to its unstressed shape and
 D_xy - D_xy^0 decays as a sum of exponentials; late in the decay the slowest one dominates and
 ln(D_xy - D_xy^0) is a straight line against the dimensionless time t E h / (mu a) = (kt - kt_stop) / G.
-`fit_relaxation` fits that line over a window and returns tau = -1 / slope (units mu a / (E h)), the
-window, and the rms residual of the fit in ln(D - D^0). The theory's two times for a sphere are
+`fit_relaxation` fits that line over a window (scipy.optimize.curve_fit) and returns tau = -1 / slope
+(units mu a / (E h)) with its standard error from the fit's covariance, the window, and the rms
+residual of the fit in ln(D - D^0). The theory's two times for a sphere are
 12.08 and 1.358 (theory.relaxation_times); the seed's own computation gave 12.7 (sphere) and 7.0
 (b/c = 2 spheroid).
 """
@@ -23,6 +24,7 @@ class RelaxationFit:
     residual: float  # rms residual of ln(D - D0) about the fitted line
     points: int
     amplitude: float  # D - D0 at the start of the window
+    tau_err: float = float("nan")  # standard error of tau (the fit's covariance; nan with 3 points or fewer)
 
 
 def fit_relaxation(t, D, D0: float, t_stop: float, G: float, start: float | None = None,
@@ -47,8 +49,17 @@ def fit_relaxation(t, D, D0: float, t_stop: float, G: float, start: float | None
     while last + 1 < len(s) and sel[last + 1]:
         last += 1
     w = np.arange(idx[0], last + 1)
-    A = np.vstack([np.ones(w.size), s[w]]).T
-    coef, *_ = np.linalg.lstsq(A, np.log(y[w]), rcond=None)
-    res = np.log(y[w]) - A @ coef
-    return RelaxationFit(tau=float(-1.0 / coef[1]), window=(float(s[w[0]]), float(s[w[-1]])),
-                         residual=float(np.sqrt(np.mean(res**2))), points=int(w.size), amplitude=float(y[w[0]]))
+    from scipy.optimize import curve_fit
+
+    def line(x, c, slope):
+        return c + slope * x
+
+    ly = np.log(y[w])
+    p0 = np.polyfit(s[w], ly, 1)[::-1]
+    (c, slope), cov = curve_fit(line, s[w], ly, p0=p0)
+    res = ly - line(s[w], c, slope)
+    tau = -1.0 / slope
+    err = float(np.sqrt(cov[1, 1]) / slope ** 2) if w.size > 3 and np.all(np.isfinite(cov)) else float("nan")
+    return RelaxationFit(tau=float(tau), window=(float(s[w[0]]), float(s[w[-1]])),
+                         residual=float(np.sqrt(np.mean(res**2))), points=int(w.size), amplitude=float(y[w[0]]),
+                         tau_err=err)

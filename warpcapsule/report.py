@@ -86,8 +86,16 @@ def write_report(path, out=None) -> list:
                  fontsize=9)
     if sphere and len(t) > 1:
         tt = np.linspace(0, t[-1], 200)
+        sched = sorted(tuple(map(float, v)) for v in scene.flow.schedule)
+
+        def rate(x):  # the schedule's k(t)/k, so the theory line relaxes where the run does
+            return next((r for t0, r in reversed(sched) if x + 1e-12 >= t0), 0.0)
+
+        for t0, r in sched[1:]:
+            ax[0].axvline(t0, color="0.6", lw=0.8, ls="--")
+            ax[0].text(t0, ax[0].get_ylim()[1], f" k = {r:g}", fontsize=7, va="top", color="0.4")
         if not bent:
-            ax[0].plot(tt, theory.D_theory(tt, G, law=law, C=C, prestress=pre), "k:", label="linear theory")
+            ax[0].plot(tt, theory.D_theory(tt, G, law=law, C=C, prestress=pre, rate=rate), "k:", label="linear theory")
         elif pre == 0 and mem.spontaneous_curvature in ("rest", 0.0):  # what theory.D_steady_bending covers
             ax[0].axhline(theory.D_steady_bending(G, law, C, mem.bending, mem.spontaneous_curvature), color="k", ls=":",
                           lw=0.8, label="first-order steady D with bending")
@@ -129,6 +137,20 @@ def write_report(path, out=None) -> list:
             lines.append(f"| {c} | {run.D_xy[-1, c]:.5g} | {run.theta[-1, c] / np.pi:.5g} | "
                          f"{np.asarray(run.diagnostics['volume'])[-1, c]:.6g} | {cc} |")
 
+    stops = [t0 for (t0, r), (_, r_prev) in zip(scene.flow.schedule[1:], scene.flow.schedule[:-1])
+             if r == 0 and r_prev != 0]
+    if stops and len(t):  # a relaxation: the slowest time after the flow stops (relaxation.fit_relaxation)
+        from .relaxation import fit_relaxation
+
+        try:
+            fit = fit_relaxation(t, col(run.D_xy), float(col(run.D_xy)[0]), float(stops[0]), G)
+            lines += ["", f"Relaxation after the flow stops at kt = {stops[0]:g}: tau = {fit.tau:.4g} ± "
+                          f"{fit.tau_err:.2g} mu a/(E h) (ln(D - D_0) fitted over t E h/(mu a) = {fit.window[0]:.3g}-"
+                          f"{fit.window[1]:.3g}, {fit.points} frames, rms residual {fit.residual:.2g}; the linear "
+                          "theory's slow time for a sphere, this law: "
+                          f"{theory.relaxation_times(law, C=C)[0]:.4g})"]
+        except ValueError as e:
+            lines += ["", f"Relaxation after kt = {stops[0]:g}: no fit ({e})"]
     if "eta_r" in run.diagnostics and len(t) > 10:  # a periodic box: the bulk stress over the second half
         lines += ["", f"Bulk stress of the periodic box over kt >= {t[-1] / 2:.3g} (mean and standard error of 5 "
                       "block means; phi = " + f"{float(np.mean(run.diagnostics['phi'])):.4g}):", "",
