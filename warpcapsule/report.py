@@ -70,6 +70,11 @@ def write_report(path, out=None) -> list:
         return a if one else a[:, 0]
 
     nc = 1 if one else np.shape(run.D_xy)[1]
+    sched = sorted(tuple(map(float, v)) for v in scene.flow.schedule)
+
+    def rate(x):  # the schedule's k(t)/k, so the theory lines relax where the run does
+        return next((r for t0, r in reversed(sched) if x + 1e-12 >= t0), 0.0)
+
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     # theta of the undeformed sphere at t = 0 is undefined (the trace is a circle): not drawn
     th_ok = slice(1, None) if sphere and len(t) > 1 else slice(None)
@@ -86,11 +91,6 @@ def write_report(path, out=None) -> list:
                  fontsize=9)
     if sphere and len(t) > 1:
         tt = np.linspace(0, t[-1], 200)
-        sched = sorted(tuple(map(float, v)) for v in scene.flow.schedule)
-
-        def rate(x):  # the schedule's k(t)/k, so the theory line relaxes where the run does
-            return next((r for t0, r in reversed(sched) if x + 1e-12 >= t0), 0.0)
-
         for t0, r in sched[1:]:
             ax[0].axvline(t0, color="0.6", lw=0.8, ls="--")
             ax[0].text(t0, ax[0].get_ylim()[1], f" k = {r:g}", fontsize=7, va="top", color="0.4")
@@ -102,10 +102,10 @@ def write_report(path, out=None) -> list:
         ax[1].axhline(0.25, color="k", ls=":", lw=0.8, label="pi/4 (first order)")
         ax[1].legend(fontsize=7)
     ax[0].set_xlabel("kt")
-    ax[0].set_ylabel("D_xy")
+    ax[0].set_ylabel(r"$D_{xy}$")
     ax[0].legend()
     ax[1].set_xlabel("kt")
-    ax[1].set_ylabel("theta / pi")
+    ax[1].set_ylabel(r"$\theta / \pi$")
     fig.tight_layout()
     p = out / "deformation.png"
     fig.savefig(p, dpi=130)
@@ -171,9 +171,9 @@ def write_report(path, out=None) -> list:
                 a.set_xlabel("meridional angle / pi")
                 a.set_ylabel(lab)
             th = np.linspace(-1, 1, 200) * np.pi
-            ax[1, 1].plot(th / np.pi, 2.5 * np.sin(2 * th), "k:", label="rigid sphere 2.5 sin 2theta")
-            ax[1, 1].legend(fontsize=7)
-            if sphere:
+            if sphere:  # the rigid sphere's T2 and the thickness theory are a sphere's
+                ax[1, 1].plot(th / np.pi, 2.5 * np.sin(2 * th), "k:", label=r"rigid sphere $2.5 \sin 2\theta$")
+                ax[1, 1].legend(fontsize=7)
                 ax[0, 1].plot(th / np.pi, theory.thickness_theory(th, float(frames["t"][-1]), G), "k:",
                               label="linear theory")
                 ax[0, 1].legend(fontsize=7)
@@ -196,16 +196,18 @@ def write_report(path, out=None) -> list:
                          f"{marker_period(ft, frames['marker_angle'][...]):.4f}")
     if "Sxy" in run.diagnostics:
         fig, ax = plt.subplots(1, 3, figsize=(13, 4))
+        tex = {"Sxy": r"$\Sigma_{xy} / \Sigma^S_{xy}$", "N1": r"$N_1 / \Sigma^S_{xy}$", "N2": r"$N_2 / \Sigma^S_{xy}$"}
         for a, k in zip(ax, ("Sxy", "N1", "N2")):
             a.plot(t, col(run.diagnostics[k]))
             a.set_xlabel("kt")
-            a.set_ylabel(f"{k} / Sigma^S_xy")
+            a.set_ylabel(tex[k])
         if sphere and not bent and pre == 0:
             tt = np.linspace(0, t[-1], 200)
-            ax[0].plot(tt, theory.stresslet_theory(tt, G, law=law, C=C), "k:", label="first-order theory")
+            ax[0].plot(tt, theory.stresslet_theory(tt, G, law=law, C=C, rate=rate), "k:", label="first-order theory")
             ax[0].legend(fontsize=7)
-            ax[1].axhline(14.86 * G, color="k", ls=":", lw=0.8, label="14.86 G (second order)")
-            ax[1].legend(fontsize=7)
+            if len(sched) == 1:  # steady shear throughout: the seed's steady value over the late half only
+                ax[1].hlines(14.86 * G, 0.5 * t[-1], t[-1], color="k", ls=":", lw=0.8, label="14.86 G (the seed, steady)")
+                ax[1].legend(fontsize=7, loc="lower right")
         fig.tight_layout()
         p = out / "rheology.png"
         fig.savefig(p, dpi=130)
