@@ -54,12 +54,12 @@ def main(argv=None):
                 s._advance(dt)
                 wp.synchronize_device(a.device)
                 ts.append(time.perf_counter() - t0)
-            ms = 1e3 * float(np.median(ts))
+            ms = round(1e3 * float(np.median(ts)), 2)  # as tabulated (the ratio below uses the same numbers)
             its = (getattr(v, "iterations_total", 0) - i0) / max(1, getattr(v, "solves", 0) - n0)
             if lam == 1.0:
                 base[mspec] = ms
             rows.append(dict(mesh=mspec, nodes=s.model.n_nodes, lam=lam, solve=v.name, dt=dt, iterations=round(its, 2),
-                             ms_per_step=round(ms, 2), device=a.device))
+                             ms_per_step=ms, device=a.device))
             print(rows[-1], flush=True)
     for r in rows:
         r["ratio_to_lambda1"] = round(r["ms_per_step"] / base[r["mesh"]], 2) if r["mesh"] in base else float("nan")
