@@ -15,8 +15,9 @@ is known to about 1e-7 a.
                   distance from it (the periodic images' bounds)
 
 Periodic box (issue 17): the other capsules are also met as their images, and a capsule as its own
-(image_n: the lattice vector n of the image of capsule b's centre nearest the node, plus one of the
-27 offsets m; the image is the capsule shifted by t = n A, A's rows the sheared lattice's vectors).
+(`image`: the lattice vector n of the image of capsule b's centre nearest the node, plus one of the
+27 offsets m; the image is the capsule shifted by t = n A, A's rows the sheared lattice's vectors;
+one function for the gap, the repulsion and the near field between capsules).
 An image whose bounding sphere is beyond the query's reach is skipped; a capsule's own primary
 image (n = 0) is not another capsule. Unbounded: one image, t = 0.
 """
@@ -35,11 +36,19 @@ def build(scalar):
     vec3, mat33 = T.vec3, T.mat33
 
     @wp.func
-    def image_n(p: vec3, c: vec3, A_inv: mat33, m: int):
-        """The lattice vector (as reals) of capsule image m of 27 about the one nearest p."""
-        s = (p - c) * A_inv
-        return vec3(wp.round(s[0]) + scalar(m % 3 - 1), wp.round(s[1]) + scalar((m // 3) % 3 - 1),
-                    wp.round(s[2]) + scalar(m // 9 - 1))
+    def image(q: vec3, own: int, b: int, m: int, n_img: int, A: mat33, A_inv: mat33, cb: vec3, rb: scalar):
+        """Image m of capsule b as the node q meets it: (t, bound, primary), t the lattice shift (the image is
+        the capsule moved by t: query at q - t), bound a lower bound of q's distance to that image
+        (|q - t - centre| - radius), primary whether it is q's own capsule unshifted (not another
+        capsule). Unbounded (n_img = 1): t = 0, bound 0, primary b == own. Periodic: image m of 27
+        about the lattice vector of b's centre nearest q."""
+        if n_img == 1:
+            return vec3(scalar(0.0), scalar(0.0), scalar(0.0)), scalar(0.0), b == own
+        s = (q - cb) * A_inv
+        n = vec3(wp.round(s[0]) + scalar(m % 3 - 1), wp.round(s[1]) + scalar((m // 3) % 3 - 1),
+                 wp.round(s[2]) + scalar(m // 9 - 1))
+        t = n * A
+        return t, wp.length(q - t - cb) - rb, b == own and wp.length(n) == scalar(0.0)
 
     @wp.kernel(module="unique")
     def capsule_sums(x: wp.array(dtype=vec3), node_capsule: wp.array(dtype=int), acc: wp.array(dtype=vec3)):
@@ -80,16 +89,9 @@ def build(scalar):
         who_r = int(-1)
         for b in range(meshes.shape[0]):
             for m in range(n_img):
-                t = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
-                skip = b == a
-                if n_img > 1:
-                    n = image_n(q, cen[b], A_inv, m)
-                    t = n * A
-                    skip = skip and wp.length(n) == scalar(0.0)
-                    if wp.float32(wp.length(q - t - cen[b]) - rad[b]) > best_r * edge[b] and \
-                            wp.float32(wp.length(q - t - cen[b]) - rad[b]) > best:
-                        skip = True  # beyond every bound found so far
-                if not skip:
+                t, bound, primary = image(q, a, b, m, n_img, A, A_inv, cen[b], rad[b])
+                # skip an image beyond every distance found so far, in either measure
+                if not primary and not (wp.float32(bound) > best_r * edge[b] and wp.float32(bound) > best):
                     qs = q - t
                     p = wp.vec3f(wp.float32(qs[0]), wp.float32(qs[1]), wp.float32(qs[2]))
                     r = wp.mesh_query_point_no_sign(meshes[b], p, max_dist)
@@ -120,13 +122,8 @@ def build(scalar):
         acc = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
         for b in range(meshes.shape[0]):
             for m in range(n_img):
-                t = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
-                skip = b == a
-                if n_img > 1:
-                    n = image_n(q, cen[b], A_inv, m)
-                    t = n * A
-                    skip = (skip and wp.length(n) == scalar(0.0)) or wp.length(q - t - cen[b]) > rad[b] + delta
-                if not skip:
+                t, bound, primary = image(q, a, b, m, n_img, A, A_inv, cen[b], rad[b])
+                if not primary and bound <= delta:
                     qs = q - t
                     p = wp.vec3f(wp.float32(qs[0]), wp.float32(qs[1]), wp.float32(qs[2]))
                     r = wp.mesh_query_point_no_sign(meshes[b], p, wp.float32(delta))
@@ -139,7 +136,7 @@ def build(scalar):
         F[i] = F[i] + acc
 
     return SimpleNamespace(to_points=to_points, node_gaps=node_gaps, repulsion_forces=repulsion_forces,
-                           image_n=image_n, capsule_sums=capsule_sums, capsule_centroids=capsule_centroids,
+                           image=image, capsule_sums=capsule_sums, capsule_centroids=capsule_centroids,
                            capsule_radii=capsule_radii)
 
 

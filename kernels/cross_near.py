@@ -31,7 +31,7 @@ def build(scalar):
     C = common.build(scalar)
     T = C.types
     vec3, mat33 = T.vec3, T.mat33
-    image_n = contact.build(scalar).image_n
+    image = contact.build(scalar).image
     zero, half, one = scalar(0.0), scalar(0.5), scalar(1.0)
     third = scalar(1.0 / 3.0)
     stokeslet = C.stokeslet
@@ -129,16 +129,10 @@ def build(scalar):
         n_short = int(0)
         for b in range(meshes.shape[0]):
             for im in range(n_img):
-                # the node moved by -s meets image s of capsule b (kernels/contact.py image_n)
-                s = vec3(zero, zero, zero)
-                skip = b == a
+                # the node moved by -s meets image s of capsule b (kernels/contact.py image)
+                s, bound, primary = image(x[i], a, b, im, n_img, A, A_inv, cen[b], rad[b])
                 r = radius[b]
-                if n_img > 1:
-                    nv = image_n(x[i], cen[b], A_inv, im)
-                    s = nv * A
-                    skip = (skip and wp.length(nv) == zero) or \
-                        wp.length(x[i] - s - cen[b]) > rad[b] + scalar(1.7320508075688772) * scalar(r)
-                if skip:
+                if primary or bound > scalar(1.7320508075688772) * scalar(r):  # beyond the query box's reach
                     continue
                 p = x[i] - s
                 pf = wp.vec3f(wp.float32(p[0]), wp.float32(p[1]), wp.float32(p[2]))

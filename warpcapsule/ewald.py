@@ -71,10 +71,6 @@ class Lattice:
         m = [int(math.floor(1.0 + rc / w)) for w in self.widths]
         return np.stack(np.meshgrid(*[np.arange(-k, k + 1) for k in m], indexing="ij"), -1).reshape(-1, 3).astype(float)
 
-    def shifts(self, rc: float) -> np.ndarray:
-        """The image shifts n A (rows)."""
-        return self.shift_vectors(rc) @ self.A
-
 
 def parameters(tol: float, rc: float):
     """xi and k_max of a tolerance at the real-space cutoff rc."""
