@@ -213,22 +213,18 @@ class ParticleStress:
             np.add.at(SB, m.mesh.node_capsule, An[:, None, None] * Tn)
         return SA, SB
 
-    def viscosity_ratio_term(self, x, u) -> np.ndarray:
+    def viscosity_ratio_term(self, u) -> np.ndarray:
         """(lambda - 1) mu int (u n + n u) dS per capsule (n_caps, 3, 3): the particle stress of the inner
         fluid's viscosity (zero at lambda = 1; a very viscous drop at rest tends to the rigid sphere's
-        (20/3) pi mu a^3 E through it). Node quadrature: lumped areas, area-weighted normals."""
+        (20/3) pi mu a^3 E through it). Node quadrature: the double layer's own lumped areas and
+        area-weighted normals (GMRESSolve.area, .normal, from the evaluation at x that the frame ran)."""
         m = self.model
         lam = m.scene.flow.viscosity_ratio
         nc = m.mesh.n_capsules
         if lam == 1.0:
             return np.zeros((nc, 3, 3))
-        t, w = m.mesh.triangles, m.mesh.tri_weight
-        cr = np.cross(x[t[:, 1]] - x[t[:, 0]], x[t[:, 2]] - x[t[:, 0]]) * (0.5 * w)[:, None]
-        A, N = np.zeros(len(x)), np.zeros_like(x)
-        for k in range(3):
-            np.add.at(A, t[:, k], np.linalg.norm(cr, axis=1) / 3.0)
-            np.add.at(N, t[:, k], cr)
-        n = N / np.linalg.norm(N, axis=1)[:, None]
+        A = self.vel.area.numpy().astype(np.float64)
+        n = self.vel.normal.numpy().astype(np.float64)
         un = np.einsum("i,ia,ib->iab", A, u, n)
         out = np.zeros((nc, 3, 3))
         np.add.at(out, m.mesh.node_capsule, un + un.transpose(0, 2, 1))
@@ -236,7 +232,7 @@ class ParticleStress:
 
     def __call__(self, sim, x, u, diag):
         SA, SB = self.tensors(sim, x)
-        extra = self.viscosity_ratio_term(x, u)
+        extra = self.viscosity_ratio_term(u)
         SA, SB = SA + extra, SB + extra
         nc = SA.shape[0]
         out = {k: np.zeros(nc) for k in ("Sxy", "N1", "N2", "stresslet_asym", "stresslet_AB", "intrinsic_viscosity")}
