@@ -131,15 +131,18 @@ class Ewald:
         self.a_inv = self.T.mat33(*lat.A_inv.ravel())
         nmax = [int(math.ceil(self.kmax * np.linalg.norm(a) / (2 * math.pi))) for a in lat.A]
         self.n_modes = tuple(2 * m + 1 for m in nmax)
-        axes = [np.arange(-(N // 2), (N - 1) // 2 + 1) for N in self.n_modes]
-        n = np.stack(np.meshgrid(*axes, indexing="ij"), -1)
-        k = 2 * math.pi * n @ lat.B  # k = 2 pi (n1 b1 + n2 b2 + n3 b3)
-        k2 = np.sum(k * k, -1)
+        n1, n2, n3 = (np.arange(-(N // 2), (N - 1) // 2 + 1) for N in self.n_modes)
+        # k = 2 pi (n1 b1 + n2 b2 + n3 b3), broadcast from the three axes (this runs at every stage: no
+        # (N1, N2, N3, 3) integer grid and matrix product; half the time of that at 83 x 93 x 83 modes)
+        k = 2 * math.pi * (n1[:, None, None, None] * lat.B[0] + n2[None, :, None, None] * lat.B[1]
+                           + n3[None, None, :, None] * lat.B[2])
+        k2 = np.einsum("...c,...c->...", k, k)
         zero = k2 == 0
         k2[zero] = 1.0
         factor = 8 * math.pi * (1.0 / k2 + 0.25 / self.xi ** 2) * np.exp(-0.25 * k2 / self.xi ** 2) / lat.volume
         factor[zero | (k2 > self.kmax ** 2)] = 0.0
-        self.k_hat = k / np.sqrt(k2)[..., None]
+        k /= np.sqrt(k2)[..., None]
+        self.k_hat = k
         self.factor = factor
 
     def real_space(self, xt, xs, q, out):
