@@ -6,7 +6,8 @@ and tank-treading on, and tabulate the late-time (last kt) values of
   T' (from the trace velocity, and from the markers), the mean tangential speed,
   the largest principal tension on the membrane and where it is, the smallest thickness h'/h and where,
 with positions given as the angle in the xy-plane from the capsule's major axis (counterclockwise)
-and the elevation from the xy-plane. Writes rheology.md, rheology.csv, rheology.png into --out.
+and the elevation from the xy-plane. Every G is a point of one sweep (warpcapsule.sweep: a Dask
+LocalCluster when Dask is installed, resumable, run files under OUT/runs). Writes rheology.md, rheology.csv, rheology.png into --out.
 
     python scripts/rheology_sweep.py --grid 24x12 --out docs/figures/rheology      # ~10 min on 2 CPU cores
     python scripts/rheology_sweep.py --quick --out /tmp/rheo                         # smoke test
@@ -22,10 +23,9 @@ import h5py
 import numpy as np
 
 from warpcapsule import analysis
-from warpcapsule import model as mdl
 from warpcapsule import scene as sc
-from warpcapsule import simulation as sim
 from warpcapsule import stepper as stp
+from warpcapsule import sweep
 from warpcapsule import theory
 
 G_VALUES = (0.0125, 0.025, 0.05, 0.1, 0.2)
@@ -40,18 +40,18 @@ def where(x, k, theta, centroid):
     return az / np.pi, el
 
 
-def run(G, grid, t_end, out: Path, device):
+def scene_for(G, grid, t_end):
     dt = min(0.01, 0.5 * stp.explicit_dt_limit(grid[0], grid[1], G))
     steps = int(np.ceil(t_end / dt))
     dt = t_end / steps
     every = max(1, int(round(0.1 / dt)))
-    scene = sc.from_dict({"capsule": {"grid": list(grid)}, "membrane": {"G": G},
-                          "time": {"dt": dt, "t_end": t_end},
-                          "output": {"every": every, "fields": True, "stresslet": True, "tank_treading": True}})
-    m = mdl.Model.from_scene(scene, device=device)
-    path = out / f"G{G:g}_{grid[0]}x{grid[1]}.h5"
-    s = sim.Simulation(m, path=path, overwrite=True)  # the sweep regenerates its own files
-    r = s.run()
+    return sc.from_dict({"capsule": {"grid": list(grid)}, "membrane": {"G": G},
+                         "time": {"dt": dt, "t_end": t_end, "integrator": "rk2"},
+                         "output": {"every": every, "fields": True, "stresslet": True, "tank_treading": True}})
+
+
+def result(G, grid, dt, path: Path, row: dict):
+    """The table's numbers from a point's file (warpcapsule.sweep ran it)."""
     with h5py.File(path, "r") as f:
         d = {k: f["diagnostics"][k][...] for k in f["diagnostics"]}
         t = d["t"]
@@ -72,7 +72,7 @@ def run(G, grid, t_end, out: Path, device):
     kT, kh = int(np.argmax(Tmax)), int(np.argmin(thick))
     rel = lambda a: float(((a - theta + np.pi) % (2 * np.pi) - np.pi) / np.pi)  # noqa: E731  from the major axis
     k2, k1, kth = int(np.argmax(tr_T2)), int(np.argmax(tr_T1)), int(np.argmin(tr_h))
-    res = dict(G=G, grid=grid, dt=dt, status=r.status, wall=r.wall_time, t=t,
+    res = dict(G=G, grid=grid, dt=dt, status=row["status"], wall=row["wall"], t=t,
                D=float(col("D_xy")[w].mean()), theta=theta / np.pi,
                Sxy=float(col("Sxy")[w].mean()), N1=float(col("N1")[w].mean()), N2=float(col("N2")[w].mean()),
                Sxy_spread=float(np.ptp(col("Sxy")[w])), AB=float(col("stresslet_AB")[-1]),
@@ -89,7 +89,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--grid", default="24x12")
     ap.add_argument("--t-end", type=float, default=8.0)
-    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--device", default="cpu", help="cpu, or cuda (one Dask worker per card)")
+    ap.add_argument("--workers", type=int, default=None, help="Dask workers (default: one per core or card; 0: in "
+                    "this process, one run after another)")
     ap.add_argument("--out", default="docs/figures/rheology")
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args(argv)
@@ -101,10 +103,14 @@ def main(argv=None):
     if a.quick:
         grid = (8, 4)
     t0 = time.perf_counter()
-    res = []
-    for G in Gs:
-        res.append(run(G, grid, t_end, out, a.device))
-        r = res[-1]
+    scenes = [scene_for(G, grid, t_end) for G in Gs]
+    # every G is one point of a sweep (warpcapsule.sweep): in parallel, resumable, files under out/runs
+    sw = sweep.Sweep.from_scenes(scenes, {"G": list(Gs)}, name="rheology_sweep",
+                                 outputs=("D_inf", "status", "reason", "wall", "steps"))
+    rows = sweep.run_sweep(sw, out / "runs", workers=a.workers, device=a.device.split(":")[0])
+    res = [result(G, grid, s.time.dt, out / "runs" / row["file"], row) for G, s, row in zip(Gs, scenes, rows)]
+    for r in res:
+        G = r["G"]
         print(f"G={G:<7} D={r['D']:.4f} Sxy={r['Sxy']:.4f} N1={r['N1']:.4f} N2={r['N2']:.4f} T'={r['Tp']:.3f} "
               f"({r['wall']:.0f} s)", flush=True)
     rows = ["| G | D_xy | theta/pi | Sigma_xy/Sigma^S | [mu] | N1/Sigma^S | 14.86 G | N2/Sigma^S | T' (velocity) | "

@@ -67,11 +67,41 @@ def test_report_writes_the_files_it_names(tmp_path, capsys):
     capsys.readouterr()
     assert cli.main(["report", str(out), "--out", str(tmp_path / "rep")]) == 0
     named = [line.split("wrote ", 1)[1] for line in capsys.readouterr().out.splitlines() if line.startswith("wrote ")]
-    assert {p.rsplit("/", 1)[-1] for p in named} == {"deformation.png", "trace.png", "rheology.png", "summary.md"}
+    assert {p.rsplit("/", 1)[-1] for p in named} == {"deformation.png", "trace.png", "rheology.png", "surface.png",
+                                                      "summary.md"}
     for p in named:
         assert (tmp_path / "rep" / p.rsplit("/", 1)[-1]).stat().st_size > 0
     text = (tmp_path / "rep" / "summary.md").read_text()
-    assert "Sxy" in text and "T_prime" in text
+    assert "Sxy" in text and "T_prime" in text and "surface.png" in text
+
+
+def test_report_surface_views_and_movie(tmp_path, capsys):
+    """--frames picks the frames nearest to the kt values, --field the colouring, --movie a GIF of every
+    frame (Pillow reads it back with one image per frame); a bad field is refused naming the allowed
+    ones, and a run without positions refuses surface options, before anything is written."""
+    from PIL import Image
+
+    out = tmp_path / "r.h5"
+    assert cli.main(["run", "--set", "time.t_end=0.2", "--set", "capsule.grid=[8, 4]", "--set", "output.interval=0.05",
+                     "-q", "-o", str(out)]) == 0
+    capsys.readouterr()
+    assert cli.main(["report", str(out), "--out", str(tmp_path / "bad"), "--field", "T_max"]) == 2
+    err = capsys.readouterr().err
+    assert "--field 'T_max'" in err and "radius" in err and not (tmp_path / "bad").exists()
+    assert cli.main(["report", str(out), "--out", str(tmp_path / "rep"), "--frames", "0,0.1,0.2", "--movie"]) == 0
+    text = (tmp_path / "rep" / "summary.md").read_text()
+    assert "kt = 0, 0.1, 0.2" in text and "surface.gif" in text
+    with Image.open(tmp_path / "rep" / "surface.gif") as im:
+        assert im.n_frames == 5
+    assert cli.main(["report", str(out), "--out", str(tmp_path / "m"), "--movie", "avi"]) == 2
+    assert "gif, mp4" in capsys.readouterr().err
+    nox = tmp_path / "n.h5"
+    assert cli.main(["run", "--set", "time.t_end=0.02", "--set", "capsule.grid=[8, 4]", "--set", "output.frames=false",
+                     "-q", "-o", str(nox)]) == 0
+    assert cli.main(["report", str(nox), "--out", str(tmp_path / "n"), "--movie"]) == 2
+    assert "output.frames = false" in capsys.readouterr().err
+    assert cli.main(["report", str(nox), "--out", str(tmp_path / "n")]) == 0
+    assert "No surface views" in (tmp_path / "n" / "summary.md").read_text()
 
 
 def test_pyproject_installs_every_package():

@@ -1,6 +1,7 @@
 """HDF5 output: layout, attributes, flushing, and a stopped run keeps every good frame."""
 
 import h5py
+import pytest
 import numpy as np
 
 from helpers import make_model
@@ -129,3 +130,87 @@ def test_adaptive_run_writes_every_frame_of_its_interval(tmp_path):
     simulation.Simulation(Model.from_scene(scene), path=tmp_path / "a.h5").run()
     t = read_run(tmp_path / "a.h5").t
     np.testing.assert_allclose(t, 0.05 * np.arange(21), atol=1e-12)
+
+
+def _sidecar_grids(xdmf_path):
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(xdmf_path).getroot()
+    return root.findall("./Domain/Grid/Grid")
+
+
+def test_run_writes_an_xdmf_sidecar_that_reads_back_as_the_run(tmp_path, capsys):
+    """RUN.xdmf beside RUN.h5: one grid per complete frame at its kt, the positions a hyperslab of
+    /frames/x, the triangles /mesh/cells, and each per-node field (vectors whole, two-column fields
+    split, the velocity from /checkpoint/u, the capsule index), every one resolving to the run's own
+    data when read as an XDMF reader reads it (warpcapsule.xdmf.resolve: h5py on the named hyperslab)."""
+    from pathlib import Path
+
+    from warpcapsule import cli, xdmf
+
+    out = tmp_path / "r.h5"
+    assert cli.main(["run", "--set", "time.t_end=0.1", "--set", "capsule.grid=[8, 4]", "--set", "output.every=2",
+                     "--set", "output.fields=true", "-q", "-o", str(out)]) == 0
+    capsys.readouterr()
+    side = tmp_path / "r.xdmf"
+    grids = _sidecar_grids(side)
+    with h5py.File(out, "r") as f:
+        n = int(f.attrs["complete_frames"])
+        assert len(grids) == n >= 3
+        for k, g in enumerate(grids):
+            assert float(g.find("Time").get("Value")) == f["frames/t"][k]
+            np.testing.assert_array_equal(xdmf.resolve(g.find("Geometry/DataItem"), Path(tmp_path)), f["frames/x"][k])
+            np.testing.assert_array_equal(xdmf.resolve(g.find("Topology/DataItem"), Path(tmp_path)), f["mesh/cells"][...])
+            attrs = {a.get("Name"): xdmf.resolve(a.find("DataItem"), Path(tmp_path)) for a in g.findall("Attribute")}
+            assert {"T_max", "T_min", "T_max_dir", "stretch_1", "stretch_2", "thickness", "velocity", "capsule"} <= set(attrs)
+            np.testing.assert_array_equal(attrs["T_max"], f["frames/T_max"][k])
+            np.testing.assert_array_equal(attrs["stretch_2"], f["frames/stretch"][k, :, 1])
+            np.testing.assert_array_equal(attrs["velocity"], f["checkpoint/u"][k])
+            assert attrs["T_max_dir"].shape == (f["frames/x"].shape[1], 3)
+            assert all(v.shape[0] == f["frames/x"].shape[1] for v in attrs.values())
+
+
+def test_the_sidecar_is_left_out_or_left_alone_when_it_should_be(tmp_path, capsys):
+    """output.xdmf = false writes none; output.frames = false has nothing to point at; a file of that
+    name that warpcapsule did not write is never replaced; a stopped run's sidecar has its good frames."""
+    from warpcapsule import cli
+
+    base = ["run", "--set", "time.t_end=0.04", "--set", "capsule.grid=[8, 4]", "--set", "output.every=1", "-q"]
+    assert cli.main([*base, "--set", "output.xdmf=false", "-o", str(tmp_path / "a.h5")]) == 0
+    assert cli.main([*base, "--set", "output.frames=false", "-o", str(tmp_path / "b.h5")]) == 0
+    (tmp_path / "c.xdmf").write_text("mine\n")
+    assert cli.main([*base, "-o", str(tmp_path / "c.h5")]) == 0
+    assert not (tmp_path / "a.xdmf").exists() and not (tmp_path / "b.xdmf").exists()
+    assert (tmp_path / "c.xdmf").read_text() == "mine\n"
+    rc = cli.main(["run", "--set", "membrane.G=0.0025", "--set", "time.integrator=rk2", "--set", "time.dt=0.004",
+                   "--set", "time.check_dt=false", "--set", "time.t_end=0.2", "-q", "-o", str(tmp_path / "s.h5")])
+    assert rc == 3
+    capsys.readouterr()
+    with h5py.File(tmp_path / "s.h5", "r") as f:
+        assert f.attrs["status"] == "stopped"
+        assert len(_sidecar_grids(tmp_path / "s.xdmf")) == int(f.attrs["complete_frames"]) >= 1
+
+
+def test_the_sidecar_opens_in_vtk(tmp_path, capsys):
+    """VTK's XDMF reader (ParaView's "XDMF Reader") gives each frame's positions and fields (skipped
+    without the vtk wheel, which warpcapsule does not need)."""
+    vtk_np = pytest.importorskip("vtkmodules.util.numpy_support")
+    from vtkmodules.vtkCommonExecutionModel import vtkStreamingDemandDrivenPipeline as S
+    from vtkmodules.vtkIOXdmf2 import vtkXdmfReader
+
+    from warpcapsule import cli
+
+    out = tmp_path / "r.h5"
+    assert cli.main(["run", "--set", "time.t_end=0.05", "--set", "capsule.grid=[8, 4]", "--set", "output.every=2",
+                     "--set", "output.fields=true", "-q", "-o", str(out)]) == 0
+    capsys.readouterr()
+    r = vtkXdmfReader()
+    r.SetFileName(str(tmp_path / "r.xdmf"))
+    r.UpdateInformation()
+    ts = r.GetOutputInformation(0).Get(S.TIME_STEPS())
+    with h5py.File(out, "r") as f:
+        np.testing.assert_allclose(ts, f["frames/t"][...], rtol=0, atol=1e-15)
+        r.UpdateTimeStep(ts[-1])
+        g = r.GetOutputDataObject(0)
+        np.testing.assert_allclose(vtk_np.vtk_to_numpy(g.GetPoints().GetData()), f["frames/x"][-1], atol=1e-12)
+        np.testing.assert_allclose(vtk_np.vtk_to_numpy(g.GetPointData().GetArray("T_max")), f["frames/T_max"][-1])

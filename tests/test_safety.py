@@ -271,6 +271,7 @@ def accepted(self, h, t_new):
     return out
 simulation.Simulation._accepted = accepted
 sys.exit(cli.main(["run", "--set", "capsule.grid=[8, 4]", "--set", "time.t_end=1.0", "--set", "output.every={every}",
+                   "--set", "time.dt=0.01", "--set", "time.integrator=rk2",
                    "-q", "-o", {path!r}]))
 """
 
@@ -297,9 +298,10 @@ def test_runs_survive_sigkill_and_sigint_at_random_steps(tmp_path, seed):
 
 
 def test_a_fixed_step_above_the_explicit_estimate_is_refused(capsys):
-    """The bundled default scene (fixed dt = 0.01) on 128x64 folded within 8 steps without warning;
-    now it is refused before any work, naming the estimate (time.check_dt = false runs it anyway)."""
-    err = refused(["check", "--set", "capsule.grid=[128, 64]"], capsys, "time.dt = 0.01", "explicit stability estimate",
-                  "0.000602", "check_dt")
+    """The default scene with a fixed dt = 0.01 (the bundled default's step before it became adaptive) on
+    128x64 folded within 8 steps without warning; now it is refused before any work, naming the estimate
+    (time.check_dt = false runs it anyway)."""
+    fixed = ["--set", "time.dt=0.01", "--set", "time.integrator=rk2", "--set", "capsule.grid=[128, 64]"]
+    err = refused(["check", *fixed], capsys, "time.dt = 0.01", "explicit stability estimate", "0.000602", "check_dt")
     assert "128x64" in err
-    assert cli.main(["check", "--set", "capsule.grid=[128, 64]", "--set", "time.check_dt=false"]) == 0
+    assert cli.main(["check", *fixed, "--set", "time.check_dt=false"]) == 0

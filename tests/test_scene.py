@@ -109,3 +109,13 @@ def test_scenes_pickle_and_compare_equal():
     assert sec == scenes[0].membrane
     with pytest.raises(AttributeError, match="membrane.nope"):
         sec.nope
+
+
+def test_the_bundled_default_scene_is_the_schema_default():
+    """One source of truth: `warpcapsule run` with no scene, `warpcapsule run default`, `scene.default()`
+    and the README's key table all mean the same scene (the bundled file writes the defaults out)."""
+    from warpcapsule import cli
+
+    _, text = cli.resolve_scene("default")
+    assert sc.load(text=text) == sc.default()
+    assert sc.default().time.dt == "auto" and sc.default().time.integrator == "rk23"

@@ -20,6 +20,7 @@ sys.path.insert(0, str(SCRIPTS))
     ("stability_table", ["--grids", "8x4", "--forces", "energy", "--out", "{out}/stability.md"], ["stability.md"]),
     ("timing", ["--grids", "8x4", "--steps", "2", "--out", "{out}/timing.md"], ["timing.md"]),
     ("benchmark", ["--small", "--parts", "B"], ["benchmark.md", "benchmark.csv"]),
+    ("sweep_speedup", ["--quick"], ["sweep_speedup.md", "sweep_speedup.csv"]),
     ("benchmark", ["--parts", "A", "--cases", "2x8x4"], ["benchmark.md", "benchmark.csv"]),
 ])
 def test_script_runs(name, args, files, tmp_path):

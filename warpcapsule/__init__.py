@@ -107,7 +107,8 @@ def simulate(scene, output=None, device: str = "cpu", precision: str = "fp64", p
 
 _LAZY = {"Scene": ("scene", "Scene"), "SceneError": ("errors", "SceneError"), "Simulation": ("simulation", "Simulation"),
          "Model": ("model", "Model"), "read_run": ("output", "read_run"), "theory": ("theory", None),
-         "placement": ("placement", None), "report": ("report", None)}
+         "placement": ("placement", None), "report": ("report", None),
+         "sweep": ("sweep", None)}
 
 __all__ = ["load_scene", "simulate", "init_warp", "__version__", *_LAZY]
 

@@ -51,8 +51,8 @@ def load_scene(args):
     return sc.load(text=text, overrides=sc.parse_overrides(args.set)), path
 
 
-def _numbers(text: str, option: str) -> list:
-    """Comma-separated numbers > 0 of an option, or a SceneError naming it."""
+def _numbers(text: str, option: str, zero: bool = False) -> list:
+    """Comma-separated numbers > 0 (>= 0 with zero) of an option, or a SceneError naming it."""
     from .errors import SceneError
 
     out = []
@@ -61,8 +61,8 @@ def _numbers(text: str, option: str) -> list:
             x = float(v)
         except ValueError:
             raise SceneError(f"{option} = {text!r}: {v.strip()!r} is not a number") from None
-        if not math.isfinite(x) or x <= 0:
-            raise SceneError(f"{option} = {text!r}: every value must be a finite number > 0")
+        if not math.isfinite(x) or x < 0 or (x == 0 and not zero):
+            raise SceneError(f"{option} = {text!r}: every value must be a finite number {'>=' if zero else '>'} 0")
         out.append(x)
     return out
 
@@ -203,7 +203,8 @@ def cmd_stability(args) -> int:
 def cmd_report(args) -> int:
     from . import report
 
-    for p in report.write_report(args.run, args.out):
+    frames = _numbers(args.frames, "--frames", zero=True) if args.frames else None
+    for p in report.write_report(args.run, args.out, frames=frames, field=args.field, movie=args.movie):
         print(f"wrote {p}")
     return 0
 
@@ -215,6 +216,24 @@ def cmd_export(args) -> int:
     print(f"wrote {len(files)} files in {files[0].parent}" + (f" (open {files[-1].name})" if args.format == "vtu" else
                                                               f" (open {files[0].name})"))
     return 0
+
+
+def cmd_sweep(args) -> int:
+    from . import sweep
+
+    from . import scene as sc
+
+    # every point validated before any task starts
+    sw = sweep.load_sweep(args.sweep, overrides=sc.parse_overrides(args.set))
+    if args.dry_run:
+        print(f"sweep {sw.name}: {len(sw.points)} points ({sw.combine} of {', '.join(sw.axes)})")
+        for k, pt in enumerate(sw.points):
+            f = Path(args.out) / "points" / f"{sw.point_id(k)}.h5"
+            print(f"  {k:4d} {sw.point_id(k)} {sweep.file_state(f)[0]:11s} {pt}")
+        return 0
+    rows = sweep.run_sweep(sw, args.out, scheduler=args.scheduler, workers=args.workers, device=args.device,
+                           progress=not args.quiet)
+    return 0 if all(r.get("status") in sweep.FINAL for r in rows) else 3
 
 
 def cmd_critical(args) -> int:
@@ -341,6 +360,12 @@ def main(argv=None) -> int:
     q = sub.add_parser("report", help="figures and a markdown summary of a run")
     q.add_argument("run", help="OUT.h5 of a run")
     q.add_argument("--out", default=None, help="folder for the report (default: OUT_report/ beside OUT.h5)")
+    q.add_argument("--frames", default=None, help="kt values of the surface views, comma-separated (default: first, "
+                   "middle and last frame)")
+    q.add_argument("--field", default=None, help="colouring of the surface views: radius, or a per-node field the run "
+                   "wrote (T_max, T_min, thickness, ...; default T_max when written, else radius)")
+    q.add_argument("--movie", default=None, nargs="?", const="gif", help="also a movie of every frame: gif (default) or "
+                   "mp4 (needs ffmpeg)")
     q.set_defaults(func=cmd_report)
 
     q = sub.add_parser("export", help="the run's moving surfaces for ParaView/VisIt (meshio: vtu series + .pvd, or xdmf)")
@@ -348,6 +373,19 @@ def main(argv=None) -> int:
     q.add_argument("--format", default="vtu", help="vtu (one file per frame and a .pvd collection) or xdmf")
     q.add_argument("--out", default=None, help="folder (default: OUT_<format>/ beside OUT.h5)")
     q.set_defaults(func=cmd_export)
+
+    q = sub.add_parser("sweep", help="a family of scenes (SWEEP.toml: base scene, axes) on Dask; a table of outputs")
+    q.add_argument("sweep", help="SWEEP.toml, or a bundled sweep (fig6)")
+    q.add_argument("-o", "--out", required=True, help="folder: points/<id>.h5, summary.csv, summary.json, plot.png")
+    q.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (default: a LocalCluster)")
+    q.add_argument("--workers", type=int, default=None, help="LocalCluster worker processes (default: one per CPU "
+                   "core, or per GPU with --device cuda; 0: every point in this process)")
+    q.add_argument("--device", default="cpu", help="cpu, or cuda (one worker per card, each pinned to its own)")
+    q.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a key of the base scene for every point (the axes apply after it)")
+    q.add_argument("--dry-run", action="store_true", help="list the points, their ids and file states; run nothing")
+    q.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    q.set_defaults(func=cmd_sweep)
 
     q = sub.add_parser("critical-G", help="bracket the G above which no steady shape is reached")
     scene_args(q)

@@ -119,6 +119,7 @@ DATASETS = {
     ("mesh", "cells"): ("1", "a triangulation covering each surface once (for viewers): node indices",
                         ("cell", "corner")),
     ("mesh", "elements"): ("1", "grid elements: quadrilaterals, pole triangles ending in -1", ("element", "vertex")),
+    ("mesh", "node_capsule"): ("1", "capsule index of each node", ("node",)),
     ("mesh", "capsule_node_start"): ("1", "first node of each capsule, and the node count", ("capsule_edge",)),
     ("mesh", "capsule_tri_start"): ("1", "first triangle of each capsule, and the triangle count", ("capsule_edge",)),
     ("mesh", "family"): ("1", "mesh family of each capsule (capsule.mesh)", ("capsule",)),

@@ -31,6 +31,7 @@ import h5py
 import numpy as np
 
 from .errors import SceneError
+from . import xdmf
 from .layout import FORMAT_VERSION, describe
 
 FRAME_GROUPS = ("diagnostics", "frames", "checkpoint")
@@ -255,6 +256,7 @@ class H5Writer:
         self._static(g, "tri_weight", mesh.tri_weight)
         self._static(g, "cells", mesh.cells)
         self._static(g, "elements", mesh.elements)
+        self._static(g, "node_capsule", np.repeat(np.arange(mesh.n_capsules), np.diff(mesh.capsule_node_start)))
         self._static(g, "capsule_node_start", mesh.capsule_node_start)
         self._static(g, "capsule_tri_start", mesh.capsule_tri_start)
         self._static(g, "family", np.array([gr.family.encode() for gr in mesh.grids]))
@@ -302,6 +304,18 @@ class H5Writer:
         self.n += 1
         f.attrs["complete_frames"] = self.n
         f.flush()
+        if xdmf.due(self.n):
+            self._sidecar()
+
+    def _sidecar(self):
+        """The XDMF sidecar (warpcapsule.xdmf) when output.xdmf; a failure to write it (a full device)
+        costs the viewer file only, never the run: `warpcapsule export` rebuilds it."""
+        if not self.model.scene.output.xdmf or not self.f.id.valid:
+            return
+        try:
+            xdmf.write(self.f)
+        except OSError:
+            pass
 
     def set(self, **attrs):
         for k, v in attrs.items():
@@ -316,6 +330,7 @@ class H5Writer:
                 if self._dt:  # steps after the last frame (a stop between frames)
                     self._write_dts()
                 self.set(status=status, reason=reason, **attrs)
+                self._sidecar()
             finally:
                 try:
                     self.f.close()

@@ -45,14 +45,28 @@ def block_mean(t, y, t_from: float, n_blocks: int = 5):
     return float(b.mean()), float(b.std(ddof=1) / np.sqrt(n_blocks))
 
 
-def write_report(path, out=None) -> list:
+def write_report(path, out=None, frames=None, field: str | None = None, movie: str | None = None) -> list:
+    """The figures and summary.md under `out`; frames (kt values), field and movie ("gif"/"mp4") choose
+    the surface views (warpcapsule.views). Bad choices are refused before anything is written."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from . import views
+
+    view_times = list(frames) if frames else None  # `frames` names the run's frame group below
     path = Path(path)
     run = read_run(path)  # a file that is no run is refused before anything is made
+    has_x = "x" in run.frame_names()
+    if (field or movie or view_times) and not has_x:
+        raise SceneError(f"{path}: the run wrote no node positions per frame (output.frames = false): "
+                         "no surface views (--frames, --field, --movie)")
+    if has_x and field:
+        _, x, _, _, fields, capsule = views._surfaces(path)
+        views.field_values(field, x[:1], {k: v[:1] for k, v in fields.items()}, capsule)
+    if movie not in (None, "gif", "mp4"):
+        raise SceneError(f"--movie {movie!r}: allowed values are gif, mp4")
     out = Path(out) if out else path.with_name(path.stem + "_report")
     if out.exists() and not out.is_dir():
         raise SceneError(f"--out {str(out)!r}: exists and is not a folder")
@@ -213,6 +227,16 @@ def write_report(path, out=None) -> list:
         fig.savefig(p, dpi=130)
         plt.close(fig)
         written.append(p)
+    if has_x:
+        p = views.surface_figure(path, out, view_times, field)
+        written.append(p)
+        lines += ["", f"Surface views: {p.name} (the frames nearest to kt = "
+                  f"{', '.join(f'{t[k]:.3g}' for k in views.pick_frames(t, view_times))})"]
+        if movie:
+            written.append(views.movie(path, out, field, movie))
+            lines.append(f"Movie: {written[-1].name}")
+    else:
+        lines += ["", "No surface views: the run wrote no node positions per frame (output.frames = false)."]
     lines += ["", "## Scene", "", "```toml", scene.to_toml().strip(), "```", ""]
     p = out / "summary.md"
     p.write_text("\n".join(lines) + "\n")

@@ -294,6 +294,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "interval": Key(0.0, NUM, "kt between frames, stepped onto exactly (0: every output.every steps instead)",
                         check=lambda v: None if v >= 0 else "must be >= 0 (0: frames every output.every steps)"),
         "frames": Key(True, bool, "write node positions /frames/x each frame"),
+        "xdmf": Key(True, bool, "write RUN.xdmf beside RUN.h5 (with output.frames): ParaView/VisIt open the run as a time series"),
         "fields": Key(False, bool, "membrane fields each frame: principal tensions, thickness; along the xy-trace (Fig. 9)"),
         "stresslet": Key(False, bool, "particle stress tensor (2.15) each frame, two ways; Sigma_xy, N1, N2 (Fig. 11)"),
         "tank_treading": Key(False, bool, "tank-treading markers on the xy-trace; reduced period T'"),
