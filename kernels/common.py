@@ -63,3 +63,32 @@ def build(scalar):
         return (f + r * (wp.dot(r, f) * inv * inv)) * inv
 
     return SimpleNamespace(types=T, law_dW=law_dW, law_W=law_W, stokeslet=stokeslet)
+
+
+# ---------------------------------------------------------------------------------------------
+# a target-parallel launch over several CPU threads
+
+
+def launch_split(kernel, dim, inputs, outputs, split, pool, device):
+    """wp.launch(kernel, dim, inputs, outputs) as len(pool) contiguous chunks of [0, dim) launched at
+    once from the thread pool `pool` (a list-like of worker count `pool.n` with `.map`; a Warp CPU
+    launch releases the GIL, so the chunks run on separate cores). The arrays at positions `split` of
+    inputs + outputs are indexed by the launch index along their first axis and are sliced to each
+    chunk; the others are passed whole. Every launch index runs the same code with the same data as
+    in a single launch, so the results are identical to the bit. pool None: one plain launch."""
+    if pool is None or pool.n < 2 or dim < 2 * pool.n:
+        wp.launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=device)
+        return
+    args = list(inputs) + list(outputs)
+    n_in = len(inputs)
+    # one chunk per thread: more, smaller chunks (to even out indices of unequal cost) measured slower
+    # on 2 cores, each launch costing its Python overhead (scripts/thread_scaling.py)
+    n_chunks = pool.n
+    cuts = [dim * k // n_chunks for k in range(n_chunks + 1)]
+
+    def chunk(k):
+        a, b = cuts[k], cuts[k + 1]
+        part = [v[a:b] if i in split else v for i, v in enumerate(args)]
+        wp.launch(kernel, dim=b - a, inputs=part[:n_in], outputs=part[n_in:], device=device)
+
+    pool.map(chunk, range(n_chunks))

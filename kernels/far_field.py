@@ -212,9 +212,9 @@ def build_tiled(scalar, per_thread: int = DEFAULT_PER_THREAD, rsqrt: str = DEFAU
 # thin launch wrappers
 
 
-def launch_all_pairs(k, targets, src_x, src_q, far):
-    wp.launch(k.all_pairs, dim=targets.shape[0], device=targets.device, inputs=[targets, src_x, src_q],
-              outputs=[far])
+def launch_all_pairs(k, targets, src_x, src_q, far, pool=None):
+    """pool: CPU threads (warpcapsule.threads), each taking a contiguous block of targets."""
+    common.launch_split(k.all_pairs, targets.shape[0], [targets, src_x, src_q], [far], {0, 3}, pool, targets.device)
 
 
 class TiledAllPairs:

@@ -328,11 +328,12 @@ def launch_edge_sources(k, x, edges, edge_tri_start, edge_tri, tri_q, src_x, src
 
 
 def launch_near_correction(k, x, tris, tri_weight, tri_S, corner, tri_q, near_start, near_target, near, gl_s, gl_w,
-                           sub_l, contrib, far, grad_u, coef, u):
+                           sub_l, contrib, far, grad_u, coef, u, pool=None):
+    """pool: CPU threads (warpcapsule.threads), each taking a contiguous block of near entries."""
     if near.shape[0] > 0:
-        wp.launch(k.near_entries, dim=near.shape[0], device=x.device,
-                  inputs=[x, tris, tri_weight, tri_S, corner, tri_q, near_target, near, gl_s, gl_w, sub_l],
-                  outputs=[contrib])
+        common.launch_split(k.near_entries, near.shape[0],
+                            [x, tris, tri_weight, tri_S, corner, tri_q, near_target, near, gl_s, gl_w, sub_l],
+                            [contrib], {6, 7, 11}, pool, x.device)
     wp.launch(k.near_assemble, dim=x.shape[0], device=x.device, inputs=[x, near_start, contrib, far, grad_u, coef],
               outputs=[u])
 

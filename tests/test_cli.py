@@ -93,8 +93,10 @@ def test_report_surface_views_and_movie(tmp_path, capsys):
     assert "kt = 0, 0.1, 0.2" in text and "surface.gif" in text
     with Image.open(tmp_path / "rep" / "surface.gif") as im:
         assert im.n_frames == 5
-    assert cli.main(["report", str(out), "--out", str(tmp_path / "m"), "--movie", "avi"]) == 2
-    assert "gif, mp4" in capsys.readouterr().err
+    assert cli.main(["report", str(out), "--out", str(tmp_path / "m"), "--movie", "--movie-format", "avi"]) == 2
+    assert "gif, mp4" in capsys.readouterr().err and not (tmp_path / "m").exists()
+    assert cli.main(["report", "--movie", str(out), "--out", str(tmp_path / "r2"), "--field", "radius"]) == 0
+    assert (tmp_path / "r2" / "surface.gif").exists()  # --movie takes no value: the run is not swallowed
     nox = tmp_path / "n.h5"
     assert cli.main(["run", "--set", "time.t_end=0.02", "--set", "capsule.grid=[8, 4]", "--set", "output.frames=false",
                      "-q", "-o", str(nox)]) == 0
@@ -209,3 +211,26 @@ def test_export_refuses_a_run_without_positions(tmp_path, capsys):
     capsys.readouterr()
     assert cli.main(["export", str(out)]) == 2
     assert "output.frames = true" in capsys.readouterr().err
+
+
+def test_logging_levels_of_the_command_line(tmp_path, capsys):
+    """-v adds debug messages (the resolved scene, each frame); -q leaves warnings and errors only (a
+    stop's reason still reaches stderr); messages go through the `warpcapsule` logger, results of
+    commands (check's scene) stay on stdout at every level."""
+    import logging
+
+    base = ["run", "--set", "time.t_end=0.05", "--set", "capsule.grid=[8, 4]"]
+    assert cli.main(["-v", *base, "-q", "-o", str(tmp_path / "v.h5")]) == 0
+    out = capsys.readouterr().out
+    assert "[warpcapsule.simulation] frame 1:" in out and "resolved scene:" in out and "completed:" in out
+    assert cli.main(["-q", *base, "-o", str(tmp_path / "q.h5")]) == 0
+    cap = capsys.readouterr()
+    assert cap.out == "" and "completed" not in cap.err and (tmp_path / "q.h5").exists()
+    rc = cli.main(["-q", "run", "--set", "membrane.G=0.0025", "--set", "time.integrator=rk2", "--set", "time.dt=0.004",
+                   "--set", "time.check_dt=false", "--set", "time.t_end=0.2", "-o", str(tmp_path / "s.h5")])
+    cap = capsys.readouterr()
+    assert rc == 3 and cap.out == "" and "stopped:" in cap.err
+    assert cli.main(["-q", "check", "seed"]) == 0
+    assert 'forces = "seed"' in capsys.readouterr().out
+    assert logging.getLogger("warpcapsule").level == logging.WARNING
+    cli.setup_logging()  # back to the default for the tests after this one

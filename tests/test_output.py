@@ -214,3 +214,32 @@ def test_the_sidecar_opens_in_vtk(tmp_path, capsys):
         g = r.GetOutputDataObject(0)
         np.testing.assert_allclose(vtk_np.vtk_to_numpy(g.GetPoints().GetData()), f["frames/x"][-1], atol=1e-12)
         np.testing.assert_allclose(vtk_np.vtk_to_numpy(g.GetPointData().GetArray("T_max")), f["frames/T_max"][-1])
+
+
+def test_the_sidecar_of_a_long_run_a_resume_and_a_pair(tmp_path, capsys):
+    """Past 64 frames (rewritten every 16th, and at the end), after a resume (frames cut back, then
+    appended), and for two capsules (each node's capsule index): the sidecar has every complete
+    frame and points at the right data."""
+    from pathlib import Path
+
+    from warpcapsule import cli, xdmf
+
+    out = tmp_path / "long.h5"
+    fixed = ["--set", "time.dt=0.002", "--set", "time.integrator=rk2", "--set", "capsule.grid=[8, 4]",
+             "--set", "output.every=1", "-q"]
+    assert cli.main(["run", *fixed, "--set", "time.t_end=0.15", "-o", str(out)]) == 0
+    assert len(_sidecar_grids(tmp_path / "long.xdmf")) == 76
+    assert cli.main(["resume", str(out), "--t-end", "0.17", "-q"]) == 0
+    grids = _sidecar_grids(tmp_path / "long.xdmf")
+    with h5py.File(out, "r") as f:
+        assert len(grids) == int(f.attrs["complete_frames"]) == 86
+        np.testing.assert_array_equal(xdmf.resolve(grids[-1].find("Geometry/DataItem"), Path(tmp_path)), f["frames/x"][-1])
+    pair = tmp_path / "pair.h5"
+    assert cli.main(["run", "pair", "--set", "time.t_end=0.05", "--set", "capsule.0.grid=[8, 4]",
+                     "--set", "capsule.1.grid=[8, 4]", "-q", "-o", str(pair)]) == 0
+    capsys.readouterr()
+    g = _sidecar_grids(tmp_path / "pair.xdmf")[-1]
+    cap = next(a for a in g.findall("Attribute") if a.get("Name") == "capsule")
+    with h5py.File(pair, "r") as f:
+        np.testing.assert_array_equal(xdmf.resolve(cap.find("DataItem"), Path(tmp_path)), f["mesh/node_capsule"][...])
+        assert set(f["mesh/node_capsule"][...]) == {0, 1}

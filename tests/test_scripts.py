@@ -21,6 +21,7 @@ sys.path.insert(0, str(SCRIPTS))
     ("timing", ["--grids", "8x4", "--steps", "2", "--out", "{out}/timing.md"], ["timing.md"]),
     ("benchmark", ["--small", "--parts", "B"], ["benchmark.md", "benchmark.csv"]),
     ("sweep_speedup", ["--quick"], ["sweep_speedup.md", "sweep_speedup.csv"]),
+    ("thread_scaling", ["--quick", "--threads", "1,2"], ["thread_scaling.md", "thread_scaling.csv"]),
     ("benchmark", ["--parts", "A", "--cases", "2x8x4"], ["benchmark.md", "benchmark.csv"]),
 ])
 def test_script_runs(name, args, files, tmp_path):

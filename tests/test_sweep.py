@@ -196,3 +196,76 @@ def _fds(pid):
         return os.listdir(f"/proc/{pid}/fd")
     except OSError:
         return []
+
+
+def test_resume_failed_points_all_rows_have_a_status_and_duplicates_are_refused(tmp_path):
+    """An interrupted point is resumed from its file (not rerun); a point that fails (a device this
+    host lacks) is a "failed" row with its reason and keeps nothing it should not; every row has
+    status and reason even when the outputs leave them out; the same scene twice is refused; a
+    bundled sweep is found although a folder of that name exists."""
+    import h5py
+
+    from warpcapsule import model as mdl
+    from warpcapsule import simulation
+
+    text = ('outputs = ["D_inf"]\n[axes]\n"membrane.G" = [0.05, 0.1]\n"capsule.grid" = [[8, 4]]\n'
+            '"time.t_end" = [0.3]\n"output.every" = [2]\n')
+    sw = sweep.load_sweep(write(tmp_path, text))
+    out = tmp_path / "o"
+    (out / "points").mkdir(parents=True)
+    # point 0 interrupted (Ctrl-C) after a few frames, in the file the sweep will find
+    p0 = out / "points" / f"{sw.point_id(0)}.h5"
+
+    def interrupt(sim, d):
+        if len(sim.history["t"]) == 3:
+            raise KeyboardInterrupt
+
+    s = simulation.Simulation(mdl.Model.from_scene(sw.scenes[0]), path=p0, frame_checks=[interrupt])
+    with pytest.raises(KeyboardInterrupt):
+        s.run()
+    assert sweep.file_state(p0) == ("interrupted", 3)
+    rows = sweep.run_sweep(sw, out, workers=0, progress=False, echo=lambda *a: None)
+    assert [r["action"] for r in rows] == ["resumed", "ran"]
+    assert [r["status"] for r in rows] == ["completed", "completed"]  # status although outputs lack it
+    with h5py.File(p0, "r") as f:
+        assert json.loads(f.attrs["resumes"])[0]["status_before"] == "interrupted"
+    ref = one_by_one(sw, tmp_path)
+    np.testing.assert_allclose([r["D_inf"] for r in rows], [r["D_inf"] for r in ref], rtol=1e-12)
+    with open(out / "summary.csv") as fh:
+        assert [t["status"] for t in csv.DictReader(fh)] == ["completed", "completed"]
+    # a failing point: its row says why; the sweep's other points are unaffected
+    bad = sweep.run_point(sw.scenes[1].to_toml(), str(tmp_path / "bad.h5"), device="cuda:7", outputs=("D_inf",))
+    assert bad["status"] == "failed" and "cuda:7" in bad["reason"] and np.isnan(bad["D_inf"])
+    from warpcapsule.errors import SceneError
+
+    with pytest.raises(SceneError, match="same scene"):
+        sweep.load_sweep(text='[axes]\n"time.t_end" = [1, 1.0]\n')
+    (tmp_path / "fig6").mkdir()
+    os.chdir(tmp_path)
+    try:
+        assert sweep.load_sweep("fig6").name == "fig6"
+    finally:
+        os.chdir(os.path.dirname(__file__))
+
+
+def test_error_names_the_whole_key():
+    from warpcapsule.errors import SceneError
+
+    with pytest.raises(SceneError, match=r"axes\.'time\.dt_max' = -1"):
+        sweep.load_sweep(text='[axes]\n"time.dt" = [0.01]\n"time.dt_max" = [-1.0]\n"time.integrator" = ["rk2"]\n')
+
+
+def test_several_capsules_sum_their_stress_and_spread_per_capsule(tmp_path):
+    """A pair's Sxy, N1, N2 are the set's sums (Sxy_set ...), D_spread the larger capsule's own."""
+    import warpcapsule as wc
+
+    sc_ = wc.load_scene("pair", {"time.t_end": 0.2, "capsule.0.grid": [8, 4], "capsule.1.grid": [8, 4],
+                                 "output.stresslet": True, "output.every": 2})
+    p = tmp_path / "pair.h5"
+    wc.simulate(sc_, output=p)
+    row = sweep.summarise(p, ("Sxy", "N1", "D_spread"), window=0.1)
+    r = wc.read_run(p)
+    t = r.t
+    sel = t >= t[-1] - 0.1
+    np.testing.assert_allclose(row["Sxy"], r.diagnostics["Sxy_set"][sel].mean(), rtol=1e-12)
+    np.testing.assert_allclose(row["D_spread"], np.ptp(r.D_xy[sel], axis=0).max(), rtol=1e-12)

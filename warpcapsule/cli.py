@@ -17,6 +17,7 @@ interrupted (Ctrl-C; the file says "interrupted"); 1 failed (the file says "fail
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import os
 import sys
@@ -27,6 +28,35 @@ from pathlib import Path
 def bundled_scenes() -> dict:
     d = resources.files("warpcapsule") / "scenes"
     return {p.name[:-5]: p for p in d.iterdir() if p.name.endswith(".toml")}
+
+
+log = logging.getLogger("warpcapsule")
+
+
+class ConsoleHandler(logging.Handler):
+    """Messages of the `warpcapsule` loggers for a terminal: INFO and DEBUG to stdout, WARNING and above
+    to stderr, both looked up at each message (so that redirection and capture see them)."""
+
+    def emit(self, record):
+        try:
+            stream = sys.stderr if record.levelno >= logging.WARNING else sys.stdout
+            print(self.format(record), file=stream, flush=True)
+        except Exception:  # noqa: BLE001 - logging's own convention
+            self.handleError(record)
+
+
+def setup_logging(level: int = logging.INFO):
+    """The command line's logging: one ConsoleHandler on the `warpcapsule` logger at `level` (plain
+    messages; debug ones name their module). The library itself only logs: a program that imports it
+    configures logging as it likes."""
+    for h in list(log.handlers):
+        if isinstance(h, ConsoleHandler):
+            log.removeHandler(h)
+    h = ConsoleHandler()
+    h.setFormatter(logging.Formatter("%(message)s" if level > logging.DEBUG else "[%(name)s] %(message)s"))
+    log.addHandler(h)
+    log.setLevel(level)
+    log.propagate = False
 
 
 def resolve_scene(name: str | None):
@@ -78,17 +108,18 @@ def cmd_run(args) -> int:
     mdl.check_device(args.device)
     if args.output is None:  # a run always keeps its result: <scene>.h5 here, numbered, never an existing file
         args.output = default_output(args.scene)
-        print(f"no -o given: writing {args.output}")
+        log.info(f"no -o given: writing {args.output}")
     if args.output is not None:
         n = sum(mesh.node_count(c) for c in scene.capsules)
         output.check_output_path(args.output, args.overwrite, protect=[path] if path.exists() else [],
                                  need_bytes=output.estimate_bytes(scene, n))
+    log.debug("resolved scene:\n%s", scene.to_toml())
     model = mdl.Model.from_scene(scene, device=args.device, precision=args.precision, force=args.force)
     if args.precision == "fp32":
-        print("precision fp32: single-precision kernels; the measured error against fp64 is in docs/method.md "
+        log.warning("precision fp32: single-precision kernels; the measured error against fp64 is in docs/method.md "
               "and docs/convergence (warpcapsule convergence --precisions fp64,fp32 measures it for a scene)")
     meshes = ", ".join(sorted({mesh.MESHES.get(c.mesh).label(c) for c in scene.capsules}))
-    print(f"warpcapsule run {path}: {model.mesh.n_capsules} capsule(s), mesh {meshes} ({model.n_nodes} nodes), "
+    log.info(f"warpcapsule run {path}: {model.mesh.n_capsules} capsule(s), mesh {meshes} ({model.n_nodes} nodes), "
           f"{membranes_line(scene)}, forces {scene.membrane.forces}, "
           f"dt = {scene.time.dt}, t_end = {scene.time.t_end:g}, {scene.time.integrator}, device {args.device}, "
           f"{args.precision}")
@@ -123,37 +154,37 @@ def _finish(s, output) -> int:
     try:
         r = s.run()
     except KeyboardInterrupt:
-        print(f"\ninterrupted at step {s.state.step}, kt = {s.state.t:.4g}"
-              + (f"; {output} keeps every frame written (continue with: warpcapsule resume {output})" if output
-                 else ""), file=sys.stderr)
+        log.error(f"\ninterrupted at step {s.state.step}, kt = {s.state.t:.4g}"
+                  + (f"; {output} keeps every frame written (continue with: warpcapsule resume {output})" if output
+                     else ""))
         return 130
     except Exception as e:  # recorded in the file as "failed"; a message, the traceback only if asked
         if os.environ.get("WARPCAPSULE_DEBUG"):
             raise
-        print(f"failed at step {s.state.step}, kt = {s.state.t:.4g}: {type(e).__name__}: {e} "
-              "(WARPCAPSULE_DEBUG=1 shows the traceback)", file=sys.stderr)
+        log.error(f"failed at step {s.state.step}, kt = {s.state.t:.4g}: {type(e).__name__}: {e} "
+                  "(WARPCAPSULE_DEBUG=1 shows the traceback)")
         return 1
     d = r.final
-    print(f"{r.status}: {r.steps} steps to kt = {r.t:.4g} in {r.wall_time:.1f} s "
+    log.info(f"{r.status}: {r.steps} steps to kt = {r.t:.4g} in {r.wall_time:.1f} s "
           f"({r.wall_time / max(r.steps, 1) * 1e3:.2f} ms/step)")
     nc = s.model.n_capsules
     for c in range(nc):
         tag = f"capsule {c}: " if nc > 1 else ""
         if d:
-            print(f"{tag}D_xy = {d['D_xy'][c]:.4f}, theta = {d['theta'][c] / math.pi:.4f} pi, "
+            log.info(f"{tag}D_xy = {d['D_xy'][c]:.4f}, theta = {d['theta'][c] / math.pi:.4f} pi, "
                   f"volume = {d['volume'][c]:.5f}, area = {d['area'][c]:.5f}")
     outcome = getattr(s, "outcome", None) or []
     if outcome:
         words = {"steady": "steady", "periodic": "periodic (tank-treading or swinging)", "unsettled": "not settled",
                  "elongating": "still elongating"}
-        print("outcome: " + "; ".join((f"capsule {c} " if nc > 1 else "") + words.get(o, o)
-                                      for c, o in enumerate(outcome))
-              + ("" if all(o in ("steady", "periodic") for o in outcome) else
-                 " (no steady state by the end: a longer time.t_end, or see checks.steady_window)"))
+        log.info("outcome: " + "; ".join((f"capsule {c} " if nc > 1 else "") + words.get(o, o)
+                                         for c, o in enumerate(outcome))
+                 + ("" if all(o in ("steady", "periodic") for o in outcome) else
+                    " (no steady state by the end: a longer time.t_end, or see checks.steady_window)"))
     if output:
-        print(f"wrote {output} ({r.frames} frames)")
+        log.info(f"wrote {output} ({r.frames} frames)")
     if r.status != "completed":
-        print(f"{r.status}: {r.reason}", file=sys.stderr)
+        log.error(f"{r.status}: {r.reason}")
         return 3 if r.status == "stopped" else 1
     return 0
 
@@ -166,7 +197,7 @@ def cmd_resume(args) -> int:
 
         raise SceneError(f"--t-end {args.t_end!r}: must be a finite kt > 0")
     s = sim.Simulation.resume(args.run, t_end=args.t_end, device=args.device, progress=not args.quiet)
-    print(f"warpcapsule resume {args.run}: from step {s.state.step}, kt = {s.state.t:.6g} to "
+    log.info(f"warpcapsule resume {args.run}: from step {s.state.step}, kt = {s.state.t:.6g} to "
           f"kt = {s.scene.time.t_end:g} on {s.model.device}, {s.model.precision}")
     return _finish(s, args.run)
 
@@ -202,10 +233,14 @@ def cmd_stability(args) -> int:
 
 def cmd_report(args) -> int:
     from . import report
+    from . import scene as sc
 
     frames = _numbers(args.frames, "--frames", zero=True) if args.frames else None
-    for p in report.write_report(args.run, args.out, frames=frames, field=args.field, movie=args.movie):
-        print(f"wrote {p}")
+    movie = args.movie_format if args.movie else None
+    if not args.movie and args.movie_format != "gif":
+        raise sc.SceneError("--movie-format: give --movie too")
+    for p in report.write_report(args.run, args.out, frames=frames, field=args.field, movie=movie):
+        log.info(f"wrote {p}")
     return 0
 
 
@@ -213,7 +248,7 @@ def cmd_export(args) -> int:
     from . import export
 
     files = export.export(args.run, args.format, args.out)
-    print(f"wrote {len(files)} files in {files[0].parent}" + (f" (open {files[-1].name})" if args.format == "vtu" else
+    log.info(f"wrote {len(files)} files in {files[0].parent}" + (f" (open {files[-1].name})" if args.format == "vtu" else
                                                               f" (open {files[0].name})"))
     return 0
 
@@ -232,7 +267,7 @@ def cmd_sweep(args) -> int:
             print(f"  {k:4d} {sw.point_id(k)} {sweep.file_state(f)[0]:11s} {pt}")
         return 0
     rows = sweep.run_sweep(sw, args.out, scheduler=args.scheduler, workers=args.workers, device=args.device,
-                           progress=not args.quiet)
+                           progress=not args.quiet, echo=log.info)
     return 0 if all(r.get("status") in sweep.FINAL for r in rows) else 3
 
 
@@ -253,7 +288,7 @@ def cmd_critical(args) -> int:
     except ValueError as e:
         if isinstance(e, SceneError):
             raise
-        print(f"error: {e}", file=sys.stderr)
+        log.error(f"error: {e}")
         return 2
     N, M = scene.capsule.grid
     print(f"critical G for {path} on {N}x{M} (steady by kt = {args.t_max:g}): between {lo:.5g} (steady) and "
@@ -273,7 +308,7 @@ def cmd_convergence(args) -> int:
             raise SceneError(f"--reanalyse {args.reanalyse!r}: no convergence.csv in that folder")
         runs, refs, orders, outputs = cv.load(args.reanalyse)
         for p in cv.write(Path(args.reanalyse), str(args.reanalyse), runs, refs, orders, outputs, runs[0].device):
-            print(f"wrote {p}")
+            log.info(f"wrote {p}")
         for o in outputs:
             for line in cv.recommend(runs, refs, o):
                 print(line)
@@ -308,7 +343,7 @@ def cmd_convergence(args) -> int:
         raise SceneError(f"--out {args.out!r}: exists and is not a folder")
     runs, refs, orders = cv.study(scene, grids, dts, integrators, precisions, outputs, args.device, tols)
     for p in cv.write(out, str(path), runs, refs, orders, outputs, args.device):
-        print(f"wrote {p}")
+        log.info(f"wrote {p}")
     for o in outputs:
         for line in cv.recommend(runs, refs, o):
             print(line)
@@ -324,6 +359,11 @@ def main(argv=None) -> int:
 
     p = argparse.ArgumentParser(prog="warpcapsule", description=__doc__.split("\n")[0])
     p.add_argument("--version", action="version", version=f"warpcapsule {__version__}")
+    p.add_argument("-v", "--verbose", dest="log_verbose", action="store_true",
+                   help="debug messages too (each frame of a run, the resolved scene); before the command")
+    p.add_argument("-q", "--quiet", dest="log_quiet", action="store_true",
+                   help="warnings and errors only, no progress bar; before the command (a command's own -q "
+                        "only drops the progress bar)")
     sub = p.add_subparsers(dest="cmd", required=True)
 
     def scene_args(q, device=True):
@@ -364,8 +404,8 @@ def main(argv=None) -> int:
                    "middle and last frame)")
     q.add_argument("--field", default=None, help="colouring of the surface views: radius, or a per-node field the run "
                    "wrote (T_max, T_min, thickness, ...; default T_max when written, else radius)")
-    q.add_argument("--movie", default=None, nargs="?", const="gif", help="also a movie of every frame: gif (default) or "
-                   "mp4 (needs ffmpeg)")
+    q.add_argument("--movie", action="store_true", help="also a movie of every frame (surface.gif)")
+    q.add_argument("--movie-format", default="gif", help="gif (default, needs nothing more) or mp4 (needs ffmpeg)")
     q.set_defaults(func=cmd_report)
 
     q = sub.add_parser("export", help="the run's moving surfaces for ParaView/VisIt (meshio: vtu series + .pvd, or xdmf)")
@@ -408,13 +448,16 @@ def main(argv=None) -> int:
     q.set_defaults(func=cmd_convergence)
 
     args = p.parse_args(argv)
+    setup_logging(logging.WARNING if args.log_quiet else logging.DEBUG if args.log_verbose else logging.INFO)
+    if args.log_quiet and hasattr(args, "quiet"):
+        args.quiet = True
     try:
         return args.func(args)
     except sc.SceneError as e:
-        print(f"error: {e}", file=sys.stderr)
+        log.error(f"error: {e}")
         return 2
     except KeyboardInterrupt:
-        print("\ninterrupted", file=sys.stderr)
+        log.error("\ninterrupted")
         return 130
 
 

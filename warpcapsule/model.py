@@ -119,6 +119,7 @@ class Model:
     cap_law: list
     cap_params: list
     flow: Flow
+    threads: int | None = None  # CPU threads; None: the scene's numerics.threads (0: every core)
 
     @property
     def scalar(self):
@@ -165,8 +166,10 @@ class Model:
         return wp.zeros(shape, dtype=dtype, device=self.device)
 
     @classmethod
-    def from_scene(cls, scene, device: str = "cpu", precision: str = "fp64", force: bool = False) -> "Model":
-        """force: build a mesh larger than the host-memory check allows (mesh.check_size)."""
+    def from_scene(cls, scene, device: str = "cpu", precision: str = "fp64", force: bool = False,
+                   threads: int | None = None) -> "Model":
+        """force: build a mesh larger than the host-memory check allows (mesh.check_size); threads: CPU
+        threads instead of the scene's numerics.threads (the same results: a sweep's per-worker share)."""
         check_precision(precision)
         check_device(device)
         mesh = build_mesh(scene, force)
@@ -175,7 +178,7 @@ class Model:
         cap_params = [laws.get(mb.law).params(mb.G, mb.C) for mb in mems]
         flow = Flow(scene.flow, common.types(PRECISIONS[precision]), device)
         m = cls(scene=scene, device=device, precision=precision, mesh=mesh, arrays={}, cap_law=cap_law,
-                cap_params=cap_params, flow=flow)
+                cap_params=cap_params, flow=flow, threads=threads)
         m._upload()
         return m
 
@@ -201,6 +204,15 @@ class Model:
             cap_law=self.ints(self.cap_law),
             cap_p=self.vectors(self.cap_params, T.vec4),
         )
+
+    @functools.cached_property
+    def pool(self):
+        """The CPU thread pool of the target-parallel launches (warpcapsule/threads.py), or None (a GPU,
+        or one thread)."""
+        from . import threads
+
+        n = self.scene.numerics.threads if self.threads is None else self.threads
+        return threads.pool_for(n, wp.get_device(self.device))
 
     @functools.cached_property
     def capsule_meshes(self):

@@ -148,6 +148,7 @@ class H5Writer:
             f = h5py.File(p, "w" if overwrite else "x")
         except FileExistsError:
             raise SceneError(f"-o {str(p)!r}: exists (another run created it); give another name") from None
+        xdmf.remove_stale(p)  # an old run's sidecar would point at frames this file lacks
         a = f.attrs
         a["format_version"] = FORMAT_VERSION
         a["scene"] = model.scene.to_toml()

@@ -66,7 +66,13 @@ def write_report(path, out=None, frames=None, field: str | None = None, movie: s
         _, x, _, _, fields, capsule = views._surfaces(path)
         views.field_values(field, x[:1], {k: v[:1] for k, v in fields.items()}, capsule)
     if movie not in (None, "gif", "mp4"):
-        raise SceneError(f"--movie {movie!r}: allowed values are gif, mp4")
+        raise SceneError(f"--movie-format {movie!r}: allowed values are gif, mp4")
+    if movie == "mp4":
+        from matplotlib import animation
+
+        if not animation.writers.is_available("ffmpeg"):
+            raise SceneError("--movie-format mp4 needs ffmpeg on the PATH; gif (the default) needs nothing more")
+    has_x = has_x and run.n_frames > 0
     out = Path(out) if out else path.with_name(path.stem + "_report")
     if out.exists() and not out.is_dir():
         raise SceneError(f"--out {str(out)!r}: exists and is not a folder")

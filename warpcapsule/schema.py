@@ -266,6 +266,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                          "epsilon Eh A_i (delta - d) / delta^2 per node within delta of another capsule (0: off; a "
                          "numerical device, not the seed's physics)", check=_between(0.0, 100.0)),
         "repulsion_range": Key(0.1, NUM, "the repulsion's range delta (units a)", check=_between(1e-4, 1.0)),
+        "threads": Key(0, int, "CPU threads of a run's all-pairs and near-field launches (0: every core the process may "
+                       "use; 1: one); the results are identical to one thread's; a GPU ignores it",
+                       check=lambda v: None if 0 <= v <= 1024 else "must be in 0..1024 (0: every core)"),
         "cuda_graph": Key(True, bool, "fixed steps on a GPU: capture a step as a CUDA graph and replay it"),
         "smoothing": Key(False, bool, "seed's five-point smoothing along xi-lines after each step"),
         "smoothing_every": Key(1, int, "steps between smoothings (the filter shrinks an N-node ring by "

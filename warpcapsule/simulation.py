@@ -23,12 +23,12 @@ limit (stepper.explicit_dt_limit); the proposed step is the State's `h`.
 
 from __future__ import annotations
 
+import logging
+import os
 import signal
 import threading
 import time as _time
 from dataclasses import dataclass, field
-
-import os
 
 import numpy as np
 import warp as wp
@@ -42,6 +42,8 @@ from .health import StopRun
 from .kernels import advect
 from .output import H5Writer
 from .state import State
+
+log = logging.getLogger(__name__)
 
 HISTORY = ("t", "D_xy", "theta", "volume", "area", "umax", "sawtooth")
 
@@ -176,6 +178,10 @@ class Simulation:
         if self.writer is not None:
             self.writer.write_frame(st.t, st.step, d, arrays, st, x, u)
         self.last_frame = d
+        if log.isEnabledFor(logging.DEBUG):
+            log.debug("frame %d: step %d, kt = %.6g, D_xy %s, volume %s", len(self.history["t"]) - 1, st.step, st.t,
+                      np.array2string(np.atleast_1d(d["D_xy"]), precision=5), np.array2string(
+                          np.atleast_1d(d["volume"]), precision=6))
         for chk in self.frame_checks:
             chk(self, d)
         if self.scene.checks.stop_when_steady and st.t > 0:
@@ -391,6 +397,7 @@ class Simulation:
             final = self.last_frame
         except StopRun as e:
             status, reason = "stopped", e.reason + at() + (f"; {e.advice}" if e.advice else "")
+            log.debug("stopped: %s", reason)
         except KeyboardInterrupt:
             status, reason = "interrupted", "interrupted (SIGINT)" + at()
             raise

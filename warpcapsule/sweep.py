@@ -31,8 +31,9 @@ no complete frame or cannot be read. A point that fails records "failed" and its
 and does not stop the sweep. DIR/summary.csv and DIR/summary.json (records: pandas.read_json) hold
 one row per point: its index, id, axis values, outputs, action (ran, resumed, skipped) and file.
 
-Engines: a Dask LocalCluster of worker processes (one thread each; on a CPU at most one worker per
-core; with --device cuda one worker per GPU, each pinned to its card), or an existing scheduler
+Engines: a Dask LocalCluster of worker processes (by default one per core, each point then running
+cores // workers CPU threads, numerics.threads; with --device cuda one worker per GPU, each pinned to
+its card), or an existing scheduler
 (--scheduler tcp://host:8786). A worker lost mid-task (killed, out of memory) has its task rerun
 elsewhere by Dask (the scheduler's allowed-failures), which resumes from the point's file. Without
 Dask installed (pip install "warpcapsule[sweep]") or with --workers 0 the points run one after
@@ -47,13 +48,16 @@ import itertools
 import json
 import math
 import os
+import re
 import time
 import uuid
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from . import threads
 from .errors import SceneError
 
 OUTPUTS = {
@@ -166,9 +170,9 @@ def load_sweep(source: str | Path | None = None, text: str | None = None, base_d
         if source is None:
             raise SceneError("no sweep given")
         p = Path(source)
-        if not p.exists() and str(source) in bundled_sweeps():
+        if not p.is_file() and str(source) in bundled_sweeps():  # e.g. after `sweep fig6 -o fig6`
             p = bundled_sweeps()[str(source)]
-        if not p.exists():
+        if not p.is_file() and not p.exists():
             raise SceneError(f"sweep {str(source)!r}: no such file and no bundled sweep of that name "
                              f"(bundled: {', '.join(bundled_sweeps()) or 'none'})")
         text = sc.read_text(p)
@@ -239,13 +243,23 @@ def load_sweep(source: str | Path | None = None, text: str | None = None, base_d
     for pt in points:
         try:
             scenes.append(sc.load(text=base_text, overrides={**extra, **pt}))
-        except SceneError as e:  # name the axis the message is about, else the whole point
-            named = next((k for k in pt if k in str(e)), None)
+        except SceneError as e:  # name the axis the message is about (the whole key), else the whole point
+            named = next((k for k in sorted(pt, key=len, reverse=True)
+                          if re.search(rf"(?<![\w.]){re.escape(k)}(?![\w.])", str(e))), None)
             if named is not None:
                 raise SceneError(f"sweep axes.{named!r} = {pt[named]!r}: {e}") from None
             raise SceneError(f"sweep point {pt}: {e}") from None
+    ids = [point_id(s_, precision) for s_ in scenes]
+    seen: dict = {}
+    for k, i in enumerate(ids):
+        if i in seen:
+            raise SceneError(f"sweep: points {seen[i]} {points[seen[i]]} and {k} {points[k]} are the same scene "
+                             "(one file each would be written twice at once); give each axis distinct values")
+        seen[i] = k
     plot = d.get("plot", {})
     _check_plot(plot, keys, outputs)
+    if plot and not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in axes[plot["x"]]):
+        raise SceneError(f"sweep plot.x = {plot['x']!r}: its values must be numbers (use it as plot.hue instead)")
     return Sweep(name=name, base_text=base_text, axes=axes, combine=combine, outputs=tuple(outputs), window=float(window),
                  precision=precision, plot=plot, description=str(d.get("description", "")), points=points, scenes=scenes)
 
@@ -300,24 +314,34 @@ def _device_for_worker(device: str) -> str:
     try:
         from distributed import get_worker
 
-        name = get_worker().name
-        idx = int(name) % n if str(name).isdigit() else abs(hash(name)) % n
+        name = str(get_worker().name)
+        # LocalCluster names its workers 0, 1, ...; other names (dask worker --name) by a stable hash.
+        # A cluster started elsewhere should give each worker one card (CUDA_VISIBLE_DEVICES, as
+        # dask-cuda does): the worker then sees n = 1 and takes cuda:0.
+        idx = int(name) % n if name.isdigit() else zlib.crc32(name.encode()) % n
     except (ImportError, ValueError):
         pass
     return f"cuda:{idx}"
 
 
 def run_point(scene_toml: str, path: str, device: str = "cpu", precision: str = "fp64", outputs=DEFAULT_OUTPUTS,
-              window: float = 1.0) -> dict:
+              window: float = 1.0, n_threads: int | None = None) -> dict:
     """Run (or skip, or resume) one point into `path` and return its row of outputs. Exceptions become a
     "failed" row: one point never stops a sweep."""
     from . import init_warp
     from . import scene as sc
 
+    from .output import is_locked
+
     p = Path(path)
     t0 = time.perf_counter()
     action = "skipped"
     try:
+        if p.exists() and is_locked(p):  # another sweep (or a live task) writes it: never touch it
+            row = {o: float("nan") for o in outputs}
+            row.update(status="failed", reason=f"{p.name} is being written by another process; rerun the sweep "
+                                               "once that one ends", action="busy", task_wall=0.0)
+            return row
         init_warp()
         from .model import Model
         from .simulation import Simulation
@@ -325,19 +349,27 @@ def run_point(scene_toml: str, path: str, device: str = "cpu", precision: str = 
         status, n = file_state(p)
         if status not in FINAL:
             dev = _device_for_worker(device)
-            resumed = False
+            sim = None
             if status in ("interrupted", "failed", "running") and n > 0:
-                try:
-                    Simulation.resume(p, device=dev).run()
-                    action, resumed = "resumed", True
-                except (OSError, KeyError, ValueError, SceneError):  # a file cut mid-write: run it afresh
-                    resumed = False
-            if not resumed:
+                try:  # only opening the file for a resume may fail over to a fresh run
+                    sim = Simulation.resume(p, device=dev)
+                    action = "resumed"
+                except SceneError as e:
+                    if "later --t-end" in str(e):  # stopped after its last frame: nothing left to run
+                        sim, action = None, "skipped"
+                        status = "final"
+                    else:
+                        raise
+                except (OSError, KeyError, ValueError):  # a file cut mid-write: run it afresh
+                    sim = None
+            if sim is None and status != "final":
                 action = "ran"
                 if p.exists():
                     p.unlink()
-                model = Model.from_scene(sc.load(text=scene_toml), device=dev, precision=precision)
-                Simulation(model, path=p).run()
+                sim = Simulation(Model.from_scene(sc.load(text=scene_toml), device=dev, precision=precision,
+                                                  threads=n_threads), path=p)
+            if sim is not None:
+                sim.run()  # a failure here is the point's: recorded below, its file kept
         row = summarise(p, outputs, window)
     except Exception as e:  # noqa: BLE001 - recorded in the table, the sweep goes on
         row = {o: float("nan") for o in outputs}
@@ -360,15 +392,17 @@ def summarise(path: Path, outputs=DEFAULT_OUTPUTS, window: float = 1.0) -> dict:
         for o in outputs:
             if o in DIAG:
                 k = DIAG[o]
+                if f"{k}_set" in d:  # several capsules: the particle stress of the set is the sum
+                    k = f"{k}_set"
                 if k not in d or not len(t):
                     row[o] = float("nan")
                     continue
                 v = np.asarray(d[k][:n], float)
-                v = v.reshape(len(t), -1).mean(axis=1)
+                v = v.reshape(len(t), -1).mean(axis=1)  # D_xy, theta, T': the mean over capsules
                 row[o] = float(np.mean(v[sel]) / (np.pi if o == "theta_inf" else 1.0))
-            elif o == "D_spread":
-                v = np.asarray(d["D_xy"][:n], float).reshape(len(t), -1).mean(axis=1) if len(t) else np.zeros(0)
-                row[o] = float(np.ptp(v[sel])) if len(t) else float("nan")
+            elif o == "D_spread":  # the largest of the capsules' own spreads (out-of-phase swings count)
+                v = np.asarray(d["D_xy"][:n], float).reshape(len(t), -1) if len(t) else np.zeros((0, 1))
+                row[o] = float(np.ptp(v[sel], axis=0).max()) if len(t) else float("nan")
             elif o in ("status", "reason", "outcome"):
                 row[o] = str(f.attrs.get(o, ""))
             elif o == "t":
@@ -377,8 +411,8 @@ def summarise(path: Path, outputs=DEFAULT_OUTPUTS, window: float = 1.0) -> dict:
                 row[o] = float(f.attrs.get("wall_time", float("nan")))
             elif o == "steps":
                 row[o] = int(f.attrs.get("steps", 0))
-        if "reason" not in row and f.attrs.get("status", "") != "completed":
-            row["reason"] = str(f.attrs.get("reason", ""))
+        row.setdefault("status", str(f.attrs.get("status", "")))  # every row has them, asked for or not
+        row.setdefault("reason", str(f.attrs.get("reason", "")))
     return row
 
 
@@ -424,7 +458,7 @@ def run_sweep(sw: Sweep, out, scheduler: str | None = None, workers: int | None 
                 "outputs": list(sw.outputs), "window": sw.window, "precision": sw.precision, "base": sw.base_text,
                 "points": [{"index": k, "id": ids[k], "values": sw.points[k], "file": f"points/{ids[k]}.h5"}
                            for k in range(len(ids))]}
-    (out / "sweep.json").write_text(json.dumps(manifest, indent=1, default=str) + "\n")
+    (out / "sweep.json").write_text(json.dumps(manifest, indent=1, default=_plain) + "\n")
     args = [(s.to_toml(), str(f.resolve()), device, sw.precision, tuple(sw.outputs), sw.window)
             for s, f in zip(sw.scenes, files)]
     done = sum(file_state(f)[0] in FINAL for f in files)
@@ -453,9 +487,15 @@ def run_sweep(sw: Sweep, out, scheduler: str | None = None, workers: int | None 
                 echo(f"Dask dashboard: {client.dashboard_link}")
             else:
                 echo(f"Dask scheduler {client.scheduler.address} (the dashboard needs bokeh: pip install bokeh)")
+            # CPU threads per point: this host's cores shared by the workers of a cluster on this host
+            # (numerics.threads of the scene where the scheduler is elsewhere); the same results
+            n_threads = None
+            if device == "cpu" and not scheduler:
+                n_w = max(1, len(client.scheduler_info().get("workers", {})))
+                n_threads = max(1, threads.available_cores() // n_w)
             # a fresh key per submission: Dask hands back a held key's old result instead of running it
             token = uuid.uuid4().hex[:8]
-            futs = {client.submit(run_point, *a, key=f"warpcapsule-point-{k}-{ids[k]}-{token}"): k
+            futs = {client.submit(run_point, *a, n_threads, key=f"warpcapsule-point-{k}-{ids[k]}-{token}"): k
                     for k, a in enumerate(args)}
             bar = _bar(len(args), progress)
             for fut in as_completed(futs):
@@ -493,7 +533,7 @@ def _bar(n, progress):
 
 
 def columns(sw: Sweep) -> list:
-    return ["point", "id", *sw.axes, *sw.outputs, *(["reason"] if "reason" not in sw.outputs else []),
+    return ["point", "id", *sw.axes, *sw.outputs, *(o for o in ("status", "reason") if o not in sw.outputs),
             "action", "task_wall", "file"]
 
 
@@ -501,8 +541,13 @@ def _cell(v):
     if isinstance(v, float):
         return repr(v)
     if isinstance(v, (list, tuple, dict)):
-        return json.dumps(v)
+        return json.dumps(v, default=_plain)
     return v
+
+
+def _plain(v):
+    """numpy scalars and arrays (labels of Sweep.from_scenes) as JSON values."""
+    return v.tolist() if hasattr(v, "tolist") else str(v)
 
 
 def write_tables(sw: Sweep, rows: list, out: Path):
@@ -513,7 +558,7 @@ def write_tables(sw: Sweep, rows: list, out: Path):
         for r in rows:
             w.writerow([_cell(r.get(c, "")) for c in cols])
     recs = [{c: (None if isinstance(r.get(c), float) and not math.isfinite(r[c]) else r.get(c)) for c in cols} for r in rows]
-    (out / "summary.json").write_text(json.dumps(recs, indent=1) + "\n")
+    (out / "summary.json").write_text(json.dumps(recs, indent=1, default=_plain) + "\n")
 
 
 LABELS = {"D_inf": r"$D_\infty$", "theta_inf": r"$\theta_\infty / \pi$", "Sxy": r"$\Sigma_{xy} / \Sigma^S_{xy}$",

@@ -1,6 +1,6 @@
 """Pictures of the capsule(s): the deformed surfaces at chosen frames, coloured by a membrane field
 (`surface.png` of `warpcapsule report`), and an optional movie of every frame (`--movie`: GIF through
-matplotlib's Pillow writer, which needs no extra tool; MP4 when ffmpeg is on the PATH).
+matplotlib's Pillow writer, which needs no extra tool; `--movie-format mp4` when ffmpeg is on the PATH).
 
 Each chosen frame gets two views: down the vorticity axis (the shear plane xy, x to the right, the
 flow's velocity direction) and an oblique one. The colour scale is shared by every panel and every
@@ -116,9 +116,9 @@ def movie(path, out: Path, field: str | None = None, fmt: str = "gif", max_frame
     from matplotlib import animation, colors
 
     if fmt not in ("gif", "mp4"):
-        raise SceneError(f"--movie {fmt!r}: allowed values are gif, mp4")
+        raise SceneError(f"--movie-format {fmt!r}: allowed values are gif, mp4")
     if fmt == "mp4" and not animation.writers.is_available("ffmpeg"):
-        raise SceneError("--movie mp4 needs ffmpeg on the PATH; --movie gif needs nothing more")
+        raise SceneError("--movie-format mp4 needs ffmpeg on the PATH; gif (the default) needs nothing more")
     t, x, _, cells, fields, capsule = _surfaces(path)
     field = field or ("T_max" if "T_max" in fields else "radius")
     v = field_values(field, x, fields, capsule)

@@ -36,10 +36,10 @@ def due(n_frames: int) -> bool:
 
 
 def _hdf(name: str, ds) -> str:
-    number = "Int" if ds.dtype.kind in "iu" else "Float"
+    number = {"i": "Int", "u": "UInt"}.get(ds.dtype.kind, "Float")
     dims = " ".join(str(d) for d in ds.shape)
     return (f'<DataItem Dimensions="{dims}" NumberType="{number}" Precision="{ds.dtype.itemsize}" '
-            f'Format="HDF">{escape(name)}:{escape(ds.name)}</DataItem>')
+            f'Format="HDF">{escape(name)}:{escape(ds.name)}</DataItem>')  # file:/path (file may hold ":")
 
 
 def _slab(name: str, ds, k: int, comp: int | None = None) -> str:
@@ -105,6 +105,16 @@ def text(f: h5py.File, h5name: str) -> str | None:
     return "\n".join(lines)
 
 
+def remove_stale(h5path):
+    """A new run file replaces an old one: its old sidecar (ours only) goes, until the first frame."""
+    p = sidecar_path(h5path)
+    try:
+        if p.exists() and MARK in p.read_text(encoding="utf-8", errors="replace")[:200]:
+            p.unlink()
+    except OSError:
+        pass
+
+
 def write(f: h5py.File) -> Path | None:
     """Write (or rewrite) the sidecar of the open run file f; returns its path, or None when the run
     has no positions or a file of that name that is not a warpcapsule sidecar is in the way (left
@@ -128,7 +138,7 @@ def write(f: h5py.File) -> Path | None:
     return p
 
 
-def resolve(item, base: Path):
+def resolve(item, base: Path, whole: bool = False):
     """The array an XDMF DataItem element names (HDF, XML or HyperSlab), read with h5py: what a reader
     such as ParaView's gets. Used by the tests and by `warpcapsule export` users who want to check."""
     import numpy as np
@@ -138,11 +148,14 @@ def resolve(item, base: Path):
     if kind == "HyperSlab":
         sel, src = list(item)
         start, stride, count = np.fromstring(sel.text, dtype=np.int64, sep=" ").reshape(3, -1)
-        data = resolve(src, base)
+        data = resolve(src, base, whole=True)
         idx = tuple(slice(int(a), int(a + s * c), int(s)) for a, s, c in zip(start, stride, count))
         return data[idx].reshape(dims)
     if item.get("Format") == "XML":
         return np.fromstring(item.text, sep=" ").reshape(dims)
-    name, path = item.text.strip().split(":", 1)
+    name, path = item.text.strip().rsplit(":/", 1)
     with h5py.File(base / name, "r") as h:
-        return h[path][...].reshape(dims)
+        data = h["/" + path][...]
+    # the source of a hyperslab as it is now (a running file grows past the Dimensions last written),
+    # as XDMF readers read it (they use the slab's count); a whole dataset must match its Dimensions
+    return data if whole else data.reshape(dims)

@@ -2,7 +2,8 @@
 layer summed over every pair of target node and point source (seed eqs. 2.1, 3.1-3.5; passes 2-3 of
 kernels/single_layer.py).
 
-  direct   one thread per target, a loop over the sources (kernels/far_field.py `all_pairs`)
+  direct   one thread per target, a loop over the sources (kernels/far_field.py `all_pairs`); on the
+           CPU the targets are split over numerics.threads cores (warpcapsule/threads.py)
   tiled    shared-memory tiles of sources, the sources split over thread groups when targets are
            few, partial sums added in a fixed order (`build_tiled`): the GPU's
   ewald    domain.type = "periodic": the periodic Stokeslet on the sheared lattice by Ewald's method
@@ -66,7 +67,7 @@ class DirectFarField(_FarField):
     passes = ("edge_sources", "all_pairs")
 
     def sum(self, targets, src_x, src_q, far):
-        kff.launch_all_pairs(self.k_ff, targets, src_x, src_q, far)
+        kff.launch_all_pairs(self.k_ff, targets, src_x, src_q, far, self.model.pool)
 
 
 @FAR_FIELDS.register

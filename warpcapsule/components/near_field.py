@@ -98,4 +98,5 @@ class SelfNearField(_NearField):
         A, f = self.model.arrays, self.forces.outputs
         single_layer.launch_near_correction(
             self.k, x, A["tris"], A["tri_weight"], f["tri_S"], f["corner"], f["tri_q"], self.near_start,
-            self.near_target, self.near, self.gl_s, self.gl_w, self.sub_l, self.contrib, far, grad_u, coef, u)
+            self.near_target, self.near, self.gl_s, self.gl_w, self.sub_l, self.contrib, far, grad_u, coef, u,
+            self.model.pool)

@@ -1,0 +1,50 @@
+"""numerics.threads: the target-parallel launches split over CPU threads give the bits of one thread
+(the far field, the near-field entries, a whole run), and the key is validated."""
+
+import numpy as np
+import pytest
+import warp as wp
+
+from warpcapsule import model as mdl
+from warpcapsule import scene as sc
+from warpcapsule import simulation, threads
+
+
+def velocity(scene, n_threads):
+    m = mdl.Model.from_scene(scene, threads=n_threads)
+    v = m.velocity()
+    rng = np.random.default_rng(1)
+    x = m.vectors(m.X * (1 + 0.05 * rng.standard_normal((m.n_nodes, 1))))
+    u = m.zeros(m.types.vec3, m.n_nodes)
+    m.flow.set_time(0.0)
+    v(x, u)
+    return m, u.numpy()
+
+
+@pytest.mark.parametrize("n_threads", [2, 3, 7])
+def test_split_launches_give_the_bits_of_one_thread(n_threads):
+    scene = sc.from_dict({"capsule": {"grid": [12, 6]}, "membrane": {"G": 0.1}})
+    m1, u1 = velocity(scene, 1)
+    mt, ut = velocity(scene, n_threads)
+    assert m1.pool is None and mt.pool is not None and mt.pool.n == n_threads
+    np.testing.assert_array_equal(ut, u1)  # the same bits, not only close
+
+
+def test_a_run_on_two_threads_is_the_run_on_one():
+    base = {"capsule": {"grid": [10, 5]}, "time": {"t_end": 0.3}, "output": {"frames": False}}
+    runs = []
+    for n in (1, 2):
+        scene = sc.from_dict({**base, "numerics": {"threads": n}})
+        s = simulation.Simulation(mdl.Model.from_scene(scene))
+        s.run()
+        runs.append((s.series("t"), s.series("D_xy"), s.series("theta")))
+    for a, b in zip(*runs):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_threads_key_and_pools():
+    with pytest.raises(sc.SceneError, match="numerics.threads = -1"):
+        sc.from_dict({"numerics": {"threads": -1}})
+    assert threads.resolve(0) == threads.available_cores() >= 1
+    assert threads.pool_for(1, wp.get_device("cpu")) is None
+    assert threads.pool_for(4, wp.get_device("cpu")) is threads.pool_for(4, wp.get_device("cpu"))
