@@ -60,6 +60,51 @@ def build(scalar):
 
 
 # ---------------------------------------------------------------------------------------------
+# mixed precision (--precision mixed): the far field's pairs in fp32, its sums in fp64
+
+
+@functools.cache
+def build_mixed():
+    """Kernels of the mixed-precision far field: `to32` rounds fp64 vectors to fp32 (positions and
+    strengths, once per evaluation); `all_pairs_mixed` evaluates each pair's Stokeslet in fp32 and adds
+    it to an fp64 accumulator (the CPU's); `reduce_partial_mixed` adds the fp32 partial sums of the
+    tiled GPU kernel's source splits in fp64. Everything else of a mixed run is fp64."""
+    v3f, v3d = wp.vec3f, wp.vec3d
+    stokeslet32 = common.build(wp.float32).stokeslet
+    z = wp.float64(0.0)
+
+    @wp.func
+    def widen(a: wp.vec3f):
+        return v3d(wp.float64(a[0]), wp.float64(a[1]), wp.float64(a[2]))
+
+    @wp.kernel(module="unique")
+    def to32(a: wp.array(dtype=v3d), b: wp.array(dtype=v3f)):
+        i = wp.tid()
+        v = a[i]
+        b[i] = v3f(wp.float32(v[0]), wp.float32(v[1]), wp.float32(v[2]))
+
+    @wp.kernel(module="unique")
+    def all_pairs_mixed(targets: wp.array(dtype=v3f), src_x: wp.array(dtype=v3f), src_q: wp.array(dtype=v3f),
+                        far: wp.array(dtype=v3d)):
+        m = wp.tid()
+        x0 = targets[m]
+        acc = v3d(z, z, z)
+        for s in range(src_x.shape[0]):
+            acc += widen(stokeslet32(src_x[s] - x0, src_q[s]))
+        far[m] = acc
+
+    @wp.kernel(module="unique")
+    def reduce_partial_mixed(partial: wp.array2d(dtype=v3f), far: wp.array(dtype=v3d)):
+        m = wp.tid()
+        acc = v3d(z, z, z)
+        for sp in range(partial.shape[0]):
+            acc += widen(partial[sp, m])
+        far[m] = acc
+
+    return SimpleNamespace(to32=to32, all_pairs_mixed=all_pairs_mixed, reduce_partial_mixed=reduce_partial_mixed)
+
+
+# ---------------------------------------------------------------------------------------------
 # the tiled GPU kernel
 
 RSQRT_MODES = ("native", "fp32")
@@ -217,6 +262,16 @@ def launch_all_pairs(k, targets, src_x, src_q, far, pool=None):
     common.launch_split(k.all_pairs, targets.shape[0], [targets, src_x, src_q], [far], {0, 3}, pool, targets.device)
 
 
+def launch_to32(k, a, b, n=None):
+    wp.launch(k.to32, dim=a.shape[0] if n is None else n, device=a.device, inputs=[a], outputs=[b])
+
+
+def launch_all_pairs_mixed(k, targets32, src_x32, src_q32, far, pool=None):
+    """pool: CPU threads (warpcapsule.threads), each taking a contiguous block of targets."""
+    common.launch_split(k.all_pairs_mixed, targets32.shape[0], [targets32, src_x32, src_q32], [far], {0, 3}, pool,
+                        targets32.device)
+
+
 class TiledAllPairs:
     """Launch plan of `build_tiled(...).far_tiled` for a fixed number of targets and sources (GPU).
 
@@ -236,12 +291,15 @@ class TiledAllPairs:
         self.partial = wp.zeros((self.splits, per_thread * self.n_thr), dtype=common.types(scalar).vec3,
                                 device=device)
 
-    def __call__(self, targets, src_x, src_q, far):
+    def __call__(self, targets, src_x, src_q, far, reduce=None):
+        """reduce: the kernel adding the splits' partial sums into far (default the plan's own;
+        build_mixed().reduce_partial_mixed for fp32 partials into an fp64 far)."""
         k = self.k
         wp.launch(k.far_tiled, dim=self.splits * self.n_thr, block_dim=k.TILE, device=targets.device,
                   inputs=[targets, self.n_targets, self.n_thr, src_x, src_q, self.tiles_per_split],
                   outputs=[self.partial])
-        wp.launch(k.reduce_partial, dim=self.n_targets, device=targets.device, inputs=[self.partial], outputs=[far])
+        wp.launch(reduce or k.reduce_partial, dim=self.n_targets, device=targets.device, inputs=[self.partial],
+                  outputs=[far])
 
 
 def padded(n: int) -> int:

@@ -96,13 +96,24 @@ def keops_all_pairs(tgt, src, q):
     return (q_j * inv + r * (rq * inv**3)).sum(dim=1)
 
 
-def numpy_all_pairs(tgt, src, q, chunk=64):
-    out = np.zeros_like(tgt)
+def numpy_all_pairs(tgt, src, q, chunk=256):
+    """The CPU baseline: a chunked, broadcast NumPy Stokeslet on component planes. Per block of 256
+    targets, contiguous (targets, sources) arrays rx, ry, rz, 1/|r| and w = (r . q) / |r|^3, the q / |r|
+    term as one matrix product (inv @ q, BLAS) and the r w term by einsum. 5x the former version
+    (an (n, ns, 3) broadcast with np.sum: 6.7e6 against 3.4e7 pairs/s on the 2-core CI CPU, same
+    values to 5e-15)."""
+    out = np.empty_like(tgt)
+    sx, sy, sz = np.ascontiguousarray(src.T)
     for i in range(0, len(tgt), chunk):
-        r = src[None] - tgt[i:i + chunk, None]
-        inv = 1.0 / np.sqrt(np.sum(r * r, -1))
-        rq = np.sum(r * q[None], -1)
-        out[i:i + chunk] = np.sum(q[None] * inv[..., None] + r * (rq * inv**3)[..., None], 1)
+        t = tgt[i:i + chunk]
+        rx, ry, rz = sx[None] - t[:, 0:1], sy[None] - t[:, 1:2], sz[None] - t[:, 2:3]
+        inv = 1.0 / np.sqrt(rx * rx + ry * ry + rz * rz)
+        w = (rx * q[:, 0] + ry * q[:, 1] + rz * q[:, 2]) * inv**3
+        o = inv @ q
+        o[:, 0] += np.einsum("ij,ij->i", rx, w)
+        o[:, 1] += np.einsum("ij,ij->i", ry, w)
+        o[:, 2] += np.einsum("ij,ij->i", rz, w)
+        out[i:i + chunk] = o
     return out
 
 
@@ -323,6 +334,8 @@ def main(argv=None):
     ap.add_argument("--parts", default="A,B", help="A, B, C (the suspension's components)")
     ap.add_argument("--graph-only", action="store_true", help="part B: CUDA-graph steps only")
     ap.add_argument("--variants", action="store_true", help="part A on a GPU: time every far-field variant too")
+    ap.add_argument("--precisions", default="fp64,fp32", help="part B: precisions side by side (fp64, fp32, mixed)")
+    ap.add_argument("--grids-b", default=None, help="part B: grids NxM,... instead of the default list")
     ap.add_argument("--cases", default=None,
                     help="part A cases instead of the default list: KxNxM,... (K capsules of an NxM grid), e.g. 16x64x32")
     a = ap.parse_args(argv)
@@ -344,10 +357,15 @@ def main(argv=None):
         grids_b = [(16, 8), (32, 16), (64, 32), (128, 64), (256, 128)]
     if a.cases:
         cases = [parse_case(c) for c in a.cases.split(",")]
+    if a.grids_b:
+        grids_b = sc.parse_grids(a.grids_b, "--grids-b")
+    precisions_b = tuple(a.precisions.split(","))
+    for prec in precisions_b:
+        mdl.check_precision(prec)
     if "A" in a.parts:
         part_a(a.device, cases, ("fp64", "fp32"), peaks, rows, not a.no_torch, a.variants)
     if "B" in a.parts:
-        part_b(a.device, grids_b, ("fp64", "fp32"), rows, graphs=(True,) if a.graph_only else None)
+        part_b(a.device, grids_b, precisions_b, rows, graphs=(True,) if a.graph_only else None)
     if "C" in a.parts:
         part_c(a.device, [(8, (16, 8))] if a.small else [(8, (32, 16)), (64, (32, 16))], rows)
     write(Path(a.out), rows, a.device, peaks)

@@ -22,6 +22,7 @@ sys.path.insert(0, str(SCRIPTS))
     ("benchmark", ["--small", "--parts", "B"], ["benchmark.md", "benchmark.csv"]),
     ("sweep_speedup", ["--quick"], ["sweep_speedup.md", "sweep_speedup.csv"]),
     ("thread_scaling", ["--quick", "--threads", "1,2"], ["thread_scaling.md", "thread_scaling.csv"]),
+    ("spheroid_periods", ["--quick", "--workers", "0"], ["periods.md"]),
     ("benchmark", ["--parts", "A", "--cases", "2x8x4"], ["benchmark.md", "benchmark.csv"]),
 ])
 def test_script_runs(name, args, files, tmp_path):

@@ -48,3 +48,33 @@ def test_threads_key_and_pools():
     assert threads.resolve(0) == threads.available_cores() >= 1
     assert threads.pool_for(1, wp.get_device("cpu")) is None
     assert threads.pool_for(4, wp.get_device("cpu")) is threads.pool_for(4, wp.get_device("cpu"))
+
+
+def test_mixed_precision_far_field_is_close_to_fp64_and_closer_than_fp32(device):
+    """--precision mixed: the far field's pairs in fp32, summed in fp64, the rest fp64. Its velocity
+    is within 2e-6 (relative to max |u|) of fp64 on a perturbed sphere and within fp32's error; a short
+    run's D_xy series within 1e-7 of fp64's (fp32's: about 1e-6), so it is no silent fp32."""
+    scene = sc.from_dict({"capsule": {"grid": [16, 8]}})
+    res = {}
+    for prec in ("fp64", "mixed", "fp32"):
+        m = mdl.Model.from_scene(scene, precision=prec, device=device)  # direct on the CPU, tiled on a GPU
+        v = m.velocity()
+        rng = np.random.default_rng(0)
+        x = m.vectors(m.X * (1 + 0.1 * rng.standard_normal((m.n_nodes, 1))))
+        u = m.zeros(m.types.vec3, m.n_nodes)
+        m.flow.set_time(0.0)
+        v(x, u)
+        res[prec] = u.numpy().astype(np.float64)
+    scale = np.abs(res["fp64"]).max()
+    e_mixed = np.abs(res["mixed"] - res["fp64"]).max() / scale
+    e_fp32 = np.abs(res["fp32"] - res["fp64"]).max() / scale
+    assert 0 < e_mixed < 2e-6 and e_mixed < e_fp32
+    runs = {}
+    for prec in ("fp64", "mixed"):
+        s = simulation.Simulation(mdl.Model.from_scene(sc.from_dict(
+            {"capsule": {"grid": [12, 6]}, "time": {"t_end": 0.5, "dt": 0.01, "integrator": "rk2"},
+             "output": {"frames": False, "every": 5}}), precision=prec, device=device))
+        s.run()
+        runs[prec] = s.series("D_xy")
+    d = np.abs(runs["mixed"] - runs["fp64"]).max()
+    assert 0 < d < 1e-7

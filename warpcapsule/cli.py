@@ -1,6 +1,6 @@
 """Command line: `warpcapsule run SCENE -o OUT.h5`, resume, and the report/analysis commands.
 
-    warpcapsule run [SCENE] -o OUT.h5 [--device cpu|cuda:0] [--precision fp64|fp32] [--set membrane.G=0.1 ...]
+    warpcapsule run [SCENE] -o OUT.h5 [--device cpu|cuda:0] [--precision fp64|fp32|mixed] [--set membrane.G=0.1 ...]
     warpcapsule resume OUT.h5 [--t-end T]  continue a run in its file from its last checkpoint
     warpcapsule check SCENE            validate a scene as run does (geometry included) and print it in full
     warpcapsule stability SCENE        eigenvalues of the velocity linearised about the unstressed shape
@@ -115,6 +115,9 @@ def cmd_run(args) -> int:
                                  need_bytes=output.estimate_bytes(scene, n))
     log.debug("resolved scene:\n%s", scene.to_toml())
     model = mdl.Model.from_scene(scene, device=args.device, precision=args.precision, force=args.force)
+    if args.precision == "mixed":
+        log.warning("precision mixed: the far field's pairs in fp32, summed in fp64, the rest fp64; its error "
+                    "against fp64 is in docs/results.md (warpcapsule convergence --precisions fp64,mixed measures it)")
     if args.precision == "fp32":
         log.warning("precision fp32: single-precision kernels; the measured error against fp64 is in docs/method.md "
               "and docs/convergence (warpcapsule convergence --precisions fp64,fp32 measures it for a scene)")
@@ -377,7 +380,8 @@ def main(argv=None) -> int:
     q.add_argument("-o", "--output", default=None, help="HDF5 output file (refused if it exists, unless --overwrite)")
     q.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     q.add_argument("--force", action="store_true", help="build a mesh larger than the host-memory check allows")
-    q.add_argument("--precision", default="fp64", help="fp64 (default) or fp32")
+    q.add_argument("--precision", default="fp64", help="fp64 (default), fp32, or mixed (the far field's pairs in fp32, "
+                   "summed in fp64; the rest fp64)")
     q.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     q.set_defaults(func=cmd_run)
 

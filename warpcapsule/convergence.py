@@ -200,7 +200,7 @@ def load(folder):
     (runs, references, orders, outputs)."""
     rows = list(csv.DictReader(open(Path(folder) / "convergence.csv")))
     outputs = [k for k in rows[0] if k not in ("grid", "dt", "integrator", "precision", "device", "status", "wall_s",
-                                              "steps", "s_per_step") and not k.startswith("err_")]
+                                              "steps", "s_per_step") and not k.startswith(("err_", "precision_err_"))]
     runs = []
     for r in rows:
         grid = sc.parse_meshes(r["grid"], "convergence.csv grid")[0]
@@ -257,25 +257,41 @@ def recommend(runs, refs, output, levels=(0.01, 0.001)):
     return out
 
 
+def precision_error(runs, r, o) -> float:
+    """|value - the fp64 run's value| for a run of another precision on the same grid, dt and
+    integrator (the error the precision adds, beside the discretisation error); nan otherwise."""
+    if r.precision == "fp64":
+        return float("nan")
+    ref = next((q for q in runs if q.precision == "fp64" and q.grid.label == r.grid.label and q.dt == r.dt
+                and q.integrator == r.integrator), None)
+    return abs(r.outputs[o] - ref.outputs[o]) if ref is not None else float("nan")
+
+
 def write(out: Path, scene_name, runs, refs, orders, outputs, device):
     out.mkdir(parents=True, exist_ok=True)
     host = platform.processor() or platform.machine()
     with open(out / "convergence.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["grid", "dt", "integrator", "precision", "device", "status", "wall_s", "steps", "s_per_step"]
-                   + [f"{o}" for o in outputs] + [f"err_{o}" for o in outputs])
+                   + [f"{o}" for o in outputs] + [f"err_{o}" for o in outputs]
+                   + [f"precision_err_{o}" for o in outputs])
         for r in runs:
             w.writerow([r.grid.label, r.dt, r.integrator, r.precision, r.device, r.status, f"{r.wall:.4g}",
                         r.steps, f"{r.wall / max(r.steps, 1):.4g}"] + [f"{r.outputs[o]:.10g}" for o in outputs]
-                       + [f"{r.errors[o]:.3g}" for o in outputs])
-    md = [f"# Convergence and cost: {scene_name}", "", f"device {device} (host {host})", "",
+                       + [f"{r.errors[o]:.3g}" for o in outputs]
+                       + [f"{precision_error(runs, r, o):.3g}" for o in outputs])
+    md = [f"# Convergence and cost: {scene_name}", "", f"device {device} (host {host}); error: against the "
+          "Richardson reference (the discretisation's); vs fp64: what a precision other than fp64 adds "
+          "(against the fp64 run of the same grid, dt and integrator)", "",
           "| grid | dt | integrator | precision | wall s | steps | ms/step | " + " | ".join(
-              f"{o} | error" for o in outputs) + " |",
-          "| --- | --- | --- | --- | --- | --- | --- | " + " | ".join("--- | ---" for _ in outputs) + " |"]
+              f"{o} | error | vs fp64" for o in outputs) + " |",
+          "| --- | --- | --- | --- | --- | --- | --- | " + " | ".join("--- | --- | ---" for _ in outputs) + " |"]
     for r in runs:
         md.append(f"| {r.grid.label} | {r.dt} | {r.integrator} | {r.precision} | {r.wall:.2f} | {r.steps} | "
                   f"{1e3 * r.wall / max(r.steps, 1):.2f} | " + " | ".join(
-                      f"{r.outputs[o]:.6g} | {r.errors[o]:.2e}" for o in outputs) + " |")
+                      f"{r.outputs[o]:.6g} | {r.errors[o]:.2e} | " + (
+                          f"{precision_error(runs, r, o):.2e}" if r.precision != "fp64" else "")
+                      for o in outputs) + " |")
     md += ["", "| output | Richardson reference | observed orders |", "| --- | --- | --- |"]
     for o in outputs:
         ords = ", ".join(f"{k[1]}: {v:.2f}" for k, v in orders.items() if k[0] == o)

@@ -25,7 +25,8 @@ from .grid import Mesh
 from .kernels import common
 from .mesh import build_mesh
 
-PRECISIONS = {"fp64": wp.float64, "fp32": wp.float32}
+# "mixed": fp64 everywhere but the far field's pairs (fp32 evaluation, fp64 sums: components/far_field.py)
+PRECISIONS = {"fp64": wp.float64, "fp32": wp.float32, "mixed": wp.float64}
 
 
 def check_device(device: str):

@@ -217,8 +217,8 @@ def load_sweep(source: str | Path | None = None, text: str | None = None, base_d
     if not isinstance(window, (int, float)) or isinstance(window, bool) or not (window > 0 and math.isfinite(window)):
         raise SceneError(f"sweep window = {window!r}: must be a number > 0 (kt)")
     precision = d.get("precision", "fp64")
-    if precision not in ("fp64", "fp32"):
-        raise SceneError(f"sweep precision = {precision!r}; allowed values are fp64, fp32")
+    if precision not in ("fp64", "fp32", "mixed"):
+        raise SceneError(f"sweep precision = {precision!r}; allowed values are fp64, fp32, mixed")
     raw = d.get("axes")
     if not isinstance(raw, dict) or not raw:
         raise SceneError("sweep: an [axes] table of dotted scene keys and their values is needed, e.g. "

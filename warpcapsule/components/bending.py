@@ -185,7 +185,7 @@ class BendingStep:
         T, n = model.types, model.n_nodes
         self.r = REAL_AXIS_LIMIT[integrator]
         self.kappa = self.bending.kappa
-        self.eps = 6e-6 if model.precision == "fp64" else 1e-3
+        self.eps = 1e-3 if model.precision == "fp32" else 6e-6
         self.vmax = model.zeros(model.scalar, 1)
         self.xp, self.Hv, self.rhs = (model.zeros(T.vec3, n) for _ in range(3))
         nl = self.bending.lnode_node.size
@@ -197,7 +197,7 @@ class BendingStep:
         self.op = wl.LinearOperator(shape=(n, n), dtype=T.vec3, device=model.device, matvec=self._matvec)
         self._solve = wl.cg
         # atol 0: the test is relative to |A U| (Warp's default atol = tol would dominate for small |A U|)
-        opts = dict(tol=self.tol[model.precision], atol=0.0, maxiter=self.max_iterations, check_every=self.check_every)
+        opts = dict(tol=self.tol["fp32" if model.precision == "fp32" else "fp64"], atol=0.0, maxiter=self.max_iterations, check_every=self.check_every)
         p = inspect.signature(wl.cg).parameters
         opts.update({"use_graph": False} if "use_graph" in p else {"use_cuda_graph": False})
         self.opts = opts

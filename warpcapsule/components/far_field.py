@@ -15,7 +15,9 @@ at the midpoint, strength the sum of the triangle sides' tri_q). Outputs (ns edg
   src_x (ns,) vec3   source positions, units a        src_q (ns,) vec3   strengths, units mu k a^2
   far (n,) vec3      sum_s G(x_s - x_i) . q_s at every node, units mu k a
 (tiled pads src_x, src_q to a multiple of the tile with zero strengths far away; only the first ns
-entries are sources.)
+entries are sources.) With --precision mixed, direct and tiled round targets and sources to fp32,
+evaluate each pair in fp32 and add in fp64 (direct: every pair; tiled: the splits' fp32 partial sums);
+ewald stays fp64.
 """
 
 from __future__ import annotations
@@ -53,6 +55,17 @@ class _FarField(Component):
         self._zeros("src_x", T.vec3, n_alloc)
         self._zeros("src_q", T.vec3, n_alloc)
         self._zeros("far", T.vec3, model.n_nodes)
+        self.mixed = model.precision == "mixed"
+        if self.mixed:  # fp32 copies of the targets and sources: the pairs in fp32, the sums in fp64
+            self.k_mx = kff.build_mixed()
+            self.t32 = model.zeros(wp.vec3f, model.n_nodes)
+            self.x32 = model.zeros(wp.vec3f, n_alloc)
+            self.q32 = model.zeros(wp.vec3f, n_alloc)
+
+    def to32(self, targets, src_x, src_q):
+        kff.launch_to32(self.k_mx, targets, self.t32)
+        kff.launch_to32(self.k_mx, src_x, self.x32)
+        kff.launch_to32(self.k_mx, src_q, self.q32)
 
     def evaluate(self, x, tri_q):
         A, o = self.model.arrays, self.outputs
@@ -67,7 +80,11 @@ class DirectFarField(_FarField):
     passes = ("edge_sources", "all_pairs")
 
     def sum(self, targets, src_x, src_q, far):
-        kff.launch_all_pairs(self.k_ff, targets, src_x, src_q, far, self.model.pool)
+        if self.mixed:
+            self.to32(targets, src_x, src_q)
+            kff.launch_all_pairs_mixed(self.k_mx, self.t32, self.x32, self.q32, far, self.model.pool)
+        else:
+            kff.launch_all_pairs(self.k_ff, targets, src_x, src_q, far, self.model.pool)
 
 
 @FAR_FIELDS.register
@@ -81,10 +98,15 @@ class TiledFarField(_FarField):
         ns = model.mesh.edges.shape[0]
         super().__init__(model, kff.padded(ns))
         kff.launch_pad_sources(self.k_ff, self.outputs["src_x"], self.outputs["src_q"], ns)
-        self.plan = kff.TiledAllPairs(model.scalar, model.n_nodes, kff.padded(ns), model.device)
+        self.plan = kff.TiledAllPairs(wp.float32 if self.mixed else model.scalar, model.n_nodes, kff.padded(ns),
+                                      model.device)
 
     def sum(self, targets, src_x, src_q, far):
-        self.plan(targets, src_x, src_q, far)
+        if self.mixed:  # the padded sources convert with the rest (far away, zero strength)
+            self.to32(targets, src_x, src_q)
+            self.plan(self.t32, self.x32, self.q32, far, reduce=self.k_mx.reduce_partial_mixed)
+        else:
+            self.plan(targets, src_x, src_q, far)
 
 
 @FAR_FIELDS.register
