@@ -19,7 +19,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from warpcapsule import sweep
+from warpcapsule import analysis, sweep
 
 SWEEP = """
 description = "b/c = 2 spheroid, G = 0.1: tank-treading over whole periods"
@@ -35,21 +35,21 @@ outputs = ["status", "wall", "steps"]
 """
 
 
+def angular_speed(t, angles, window):
+    """f/k: the markers' mean angular speed over the last `window` of kt (analysis.marker_period gives
+    the reduced period T' = k T / (4 pi) = 1 / (2 f / k))."""
+    return 1.0 / (2.0 * analysis.marker_period(t, angles, window))
+
+
 def whole_periods(t, angles, t_from):
-    """(f/k, window start, window end, periods) from unwrapped marker angles: the markers' mean angular
-    speed first over [t_from, t_end], then over the largest whole number of its periods ending at t_end."""
-    a = np.unwrap(np.asarray(angles), axis=0)
-
-    def speed(sel):
-        return float(np.mean(np.abs([np.polyfit(t[sel], a[sel, j], 1)[0] for j in range(a.shape[1])])))
-
-    w0 = speed(t >= t_from)
+    """(f/k, window start, window end, periods): the speed first over [t_from, t_end], then over the
+    largest whole number of its periods ending at t_end."""
+    w0 = angular_speed(t, angles, t[-1] - t_from)
     period = 2 * np.pi / w0
     n = int((t[-1] - t_from) // period)
     if n < 1:
-        return w0, t_from, t[-1], (t[-1] - t_from) / period
-    start = t[-1] - n * period
-    return speed(t >= start - 1e-12), start, t[-1], n
+        return w0, t_from, t[-1], round((t[-1] - t_from) / period, 2)
+    return angular_speed(t, angles, n * period + 1e-9), t[-1] - n * period, t[-1], n
 
 
 def main(argv=None):
@@ -81,11 +81,9 @@ def main(argv=None):
             theta = f["diagnostics/theta"][...].reshape(len(t), -1)[:, 0]
         fk, t0, t1, n = whole_periods(t, ang, a.t_from)
         sel = t >= t0 - 1e-12
-        short = t >= min(6.0, t[-1] / 2)
-        short &= t <= 12.0
-        fk_short = float(np.mean(np.abs([np.polyfit(t[short], np.unwrap(ang, axis=0)[short, j], 1)[0]
-                                         for j in range(ang.shape[1])])))
-        lines.append(f"| {th / np.pi:.2f} | {r['status']} | {t0:.2f}-{t1:.2f} | {n if isinstance(n, int) else round(n, 2)} | {fk:.4f} | "
+        k12 = t <= 12.0 + 1e-9  # the window quoted before: kt 6-12 (half the run in a --quick one)
+        fk_short = angular_speed(t[k12], ang[k12], min(6.0, t[k12][-1] / 2))
+        lines.append(f"| {th / np.pi:.2f} | {r['status']} | {t0:.2f}-{t1:.2f} | {n} | {fk:.4f} | "
                      f"{theta[sel].mean() / np.pi:.4f} ({np.ptp(theta[sel]) / np.pi:.4f}) | {D[sel].mean():.4f} "
                      f"({np.ptp(D[sel]):.4f}) | {fk_short:.4f} |")
     (out / "periods.md").write_text("\n".join(lines) + "\n")

@@ -10,11 +10,12 @@ from warpcapsule import scene as sc
 from warpcapsule import simulation, threads
 
 
-def velocity(scene, n_threads):
-    m = mdl.Model.from_scene(scene, threads=n_threads)
+def velocity(scene, n_threads=None, precision="fp64", device="cpu", noise=0.05, seed=1):
+    """The velocity of a randomly perturbed rest shape (one evaluation)."""
+    m = mdl.Model.from_scene(scene, threads=n_threads, precision=precision, device=device)
     v = m.velocity()
-    rng = np.random.default_rng(1)
-    x = m.vectors(m.X * (1 + 0.05 * rng.standard_normal((m.n_nodes, 1))))
+    rng = np.random.default_rng(seed)
+    x = m.vectors(m.X * (1 + noise * rng.standard_normal((m.n_nodes, 1))))
     u = m.zeros(m.types.vec3, m.n_nodes)
     m.flow.set_time(0.0)
     v(x, u)
@@ -55,16 +56,9 @@ def test_mixed_precision_far_field_is_close_to_fp64_and_closer_than_fp32(device)
     is within 2e-6 (relative to max |u|) of fp64 on a perturbed sphere and within fp32's error; a short
     run's D_xy series within 1e-7 of fp64's (fp32's: about 1e-6), so it is no silent fp32."""
     scene = sc.from_dict({"capsule": {"grid": [16, 8]}})
-    res = {}
-    for prec in ("fp64", "mixed", "fp32"):
-        m = mdl.Model.from_scene(scene, precision=prec, device=device)  # direct on the CPU, tiled on a GPU
-        v = m.velocity()
-        rng = np.random.default_rng(0)
-        x = m.vectors(m.X * (1 + 0.1 * rng.standard_normal((m.n_nodes, 1))))
-        u = m.zeros(m.types.vec3, m.n_nodes)
-        m.flow.set_time(0.0)
-        v(x, u)
-        res[prec] = u.numpy().astype(np.float64)
+    # direct on the CPU, tiled on a GPU
+    res = {p: velocity(scene, precision=p, device=device, noise=0.1, seed=0)[1].astype(np.float64)
+           for p in ("fp64", "mixed", "fp32")}
     scale = np.abs(res["fp64"]).max()
     e_mixed = np.abs(res["mixed"] - res["fp64"]).max() / scale
     e_fp32 = np.abs(res["fp32"] - res["fp64"]).max() / scale
