@@ -84,15 +84,17 @@ def main(argv=None):
     comps = [k for k in rows[0] if k.endswith(" ms")]
     head = (f"CPU: {cores} cores available; warp {wp.config.version}; RK2 step of a sphere (G = 0.05, energy forces); "
             "component times of one velocity evaluation; speed-up over 1 thread of the same grid")
+    head += ("; 'rest of the step' = step - 2 evaluations (RK2: the advection passes, the stage arithmetic, "
+             "the health checks)")
     md = [head, "", "| grid | nodes | threads | step ms | speed-up | evaluation ms | " + " | ".join(comps) +
-          " | serial share at 1 thread | same positions as 1 thread |",
-          "| --- | --- | --- | --- | --- | --- | " + " | ".join("---" for _ in comps) + " | --- | --- |"]
+          " | rest of the step ms | serial share at 1 thread | same positions as 1 thread |",
+          "| --- | --- | --- | --- | --- | --- | " + " | ".join("---" for _ in comps) + " | --- | --- | --- |"]
     for r in rows:
         one = next(q for q in rows if q["grid"] == r["grid"] and q["threads"] == counts[0])
-        serial = 1 - (one["far field ms"] + one["near field ms"]) / one["eval_ms"]
+        serial = 1 - 2 * (one["far field ms"] + one["near field ms"]) / one["step_ms"]
         md.append(f"| {r['grid']} | {r['nodes']} | {r['threads']} | {r['step_ms']:.2f} | {one['step_ms'] / r['step_ms']:.2f} | "
                   f"{r['eval_ms']:.2f} | " + " | ".join(f"{r[k]:.2f}" for k in comps) +
-                  f" | {100 * serial:.0f} % | {'yes' if r['identical'] else 'NO'} |")
+                  f" | {r['step_ms'] - 2 * r['eval_ms']:.2f} | {100 * serial:.0f} % | {'yes' if r['identical'] else 'NO'} |")
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "thread_scaling.md").write_text("\n".join(md) + "\n")

@@ -74,3 +74,13 @@ def test_energy_scheme_no_growing_mode_fine(grid):
     m = make_model(**{"capsule.grid": grid, "membrane.G": 1.0})
     sp = stability.spectrum(m)
     assert sp.n_unstable == 0 and sp.max_real < 0, sp.max_real
+
+
+def test_the_spectrum_refuses_capsules_of_different_G(capsys):
+    """sigma G is in units of E h / (mu a) of one G: capsules with their own different G are refused
+    before the eigen-analysis, naming the values."""
+    from warpcapsule import cli
+
+    two = ["stability", "pair", "--set", "capsule.0.grid=[8, 4]", "--set", "capsule.1.grid=[8, 4]"]
+    assert cli.main([*two, "--set", "capsule.1.membrane.G=0.2"]) == 2
+    assert "different membrane.G (0.05, 0.2)" in capsys.readouterr().err

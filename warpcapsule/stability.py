@@ -68,7 +68,13 @@ def spectrum(model, tol: float = 1e-6, eps: float = 1e-6) -> Spectrum:
     are -1 / Re(sigma G) of the slowest distinct decay rates (radial high-l modes of a membrane
     without bending stiffness decay slowly, so these are not the l = 2 times; see
     scripts/stability_table.py for those)."""
-    G = model.scene.membrane.G
+    Gs = sorted({m.G for m in model.scene.membranes()})
+    if len(Gs) > 1:  # sigma G needs one G: the capsules' own G would scale their modes differently
+        from .errors import SceneError
+
+        raise SceneError(f"stability: the capsules have different membrane.G ({', '.join(f'{g:g}' for g in Gs)}); "
+                         "the spectrum in units of E h / (mu a) needs one G: give every capsule the same")
+    G = Gs[0]
     J = linearised_velocity(model, eps=eps) * G
     ev = np.linalg.eigvals(J)
     scale = np.abs(ev).max()
