@@ -5,7 +5,8 @@ G = 0.0125, 0.025, 0.05, 0.1, 0.2, 1, records where its grid-scale (sawtooth) os
 (the indicator of warpcapsule.diagnostics.sawtooth passing 1e-3; the health checks stop a run once it
 passes checks.sawtooth = 5e-2); and the same G with the stable energy-consistent scheme on finer grids. Writes
   fig4.png, fig6.png, seed_table.md, seed_table.csv, runs.npz
-into --out (--replot rewrites them from runs.npz). D_inf of a seed run is its plateau: D_xy where it
+into --out (--replot rewrites them from runs.npz); every run is one point of a sweep (warpcapsule.sweep:
+on a Dask LocalCluster when Dask is installed, resumable, the run files kept under OUT/runs). D_inf of a seed run is its plateau: D_xy where it
 changes slowest (smallest |dD/dt| after kt = 0.5, before the run stops); of an energy run the mean of
 D_xy over the last unit of kt (with the spread over that window). The table also gives when the
 sawtooth indicator passes 1e-3 and 1e-2 of the capsule size (the seed's grows from the start: its
@@ -25,11 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-from warpcapsule import model as mdl
 from warpcapsule import scene as sc
-from warpcapsule import simulation as sim
 from warpcapsule import stepper as stp
+from warpcapsule import sweep
 from warpcapsule import theory
+from warpcapsule.output import read_run
 
 G_VALUES = (0.0125, 0.025, 0.05, 0.1, 0.2, 1.0)
 SEED_DINF = {0.0125: 0.078, 0.025: 0.156, 0.05: 0.27, 0.1: 0.40, 0.2: 0.53}  # seed §4.3
@@ -37,21 +38,24 @@ ONSET = 1e-3  # sawtooth "starts": Nyquist mode above 0.1 % of the capsule size
 SPOILED = 1e-2  # and visibly spoils the shape above 1 %
 
 
-def run_case(G, grid, forces, dt, t_end, integrator, device):
-    scene = sc.from_dict({
+def scene_for(G, grid, forces, dt, t_end, integrator):
+    return sc.from_dict({
         "capsule": {"grid": list(grid)},
         "membrane": {"G": G, "forces": forces},
         "time": {"dt": dt, "t_end": t_end, "integrator": integrator},
+        "checks": {"max_deformation": 0.95},  # an elongation no grid of this size follows (G = 1)
         "output": {"every": max(1, int(round(0.05 / dt))), "frames": False},
     })
-    m = mdl.Model.from_scene(scene, device=device)
-    s = sim.Simulation(m, frame_checks=[sim.deformation_limit(0.95)])
-    r = s.run()
-    t, D, th, saw = s.series("t"), s.series("D_xy"), s.series("theta"), s.series("sawtooth")
+
+
+def case_from_file(G, grid, forces, dt, integrator, path, row):
+    """A case's series and outcome from its run file (warpcapsule.sweep ran it)."""
+    r = read_run(path)
+    t, D, th, saw = r.t, r.D_xy, r.theta, np.asarray(r.diagnostics["sawtooth"])
     on = np.nonzero(saw > ONSET)[0]
     onset = float(t[on[0]]) if on.size else None
     return dict(G=G, grid=list(grid), forces=forces, dt=dt, integrator=integrator, t=t, D=D, theta=th, saw=saw,
-                onset=onset, status=r.status, reason=r.reason, wall=r.wall_time, steps=r.steps)
+                onset=onset, status=row["status"], reason=row.get("reason", ""), wall=row["wall"], steps=row["steps"])
 
 
 def plateau(case):
@@ -79,7 +83,9 @@ def main(argv=None):
     p.add_argument("--seed-grids", default="16x8,24x12,32x16", help="grids for the seed's scheme (16x8 is the paper's)")
     p.add_argument("--energy-grids", default="16x8,32x16")
     p.add_argument("--t-end", type=float, default=4.0)
-    p.add_argument("--device", default="cpu")
+    p.add_argument("--device", default="cpu", help="cpu, or cuda (one Dask worker per card)")
+    p.add_argument("--workers", type=int, default=None, help="Dask workers (default: one per core or card; 0: in "
+                   "this process, one run after another)")
     p.add_argument("--quick", action="store_true", help="two values of G, short runs (a smoke test)")
     p.add_argument("--replot", action="store_true", help="rewrite the figures and tables from OUT/runs.npz")
     a = p.parse_args(argv)
@@ -91,19 +97,34 @@ def main(argv=None):
         return
     Gs = (0.05, 1.0) if a.quick else G_VALUES
     t_end = 0.3 if a.quick else a.t_end
-    cases = []
     t0 = time.perf_counter()
+    specs = []  # (G, grid, forces, dt, integrator, t_end)
     for G in Gs:
         for g in sc.parse_grids(a.seed_grids, "--seed-grids"):
-            dt = min(0.005 if G >= 0.05 else 0.002, stable_dt(G, g, "seed", "euler"))
-            cases.append(run_case(G, g, "seed", dt, t_end, "euler", a.device))
-            print(f"seed   G={G:<7} {g}: {cases[-1]['status']:9s} onset {cases[-1]['onset']} plateau "
-                  f"{plateau(cases[-1])[0]:.4f} ({cases[-1]['wall']:.1f} s)", flush=True)
+            specs.append((G, g, "seed", min(0.005 if G >= 0.05 else 0.002, stable_dt(G, g, "seed", "euler")), "euler",
+                          t_end))
         for g in sc.parse_grids(a.energy_grids, "--energy-grids"):
-            dt = min(0.01, stable_dt(G, g, "energy"))
-            cases.append(run_case(G, g, "energy", dt, t_end + (2.0 if not a.quick else 0.0), "rk2", a.device))
-            print(f"energy G={G:<7} {g}: {cases[-1]['status']:9s} D_inf {plateau(cases[-1])[0]:.4f}"
-                  f" ({cases[-1]['wall']:.1f} s)", flush=True)
+            specs.append((G, g, "energy", min(0.01, stable_dt(G, g, "energy")), "rk2",
+                          t_end + (2.0 if not a.quick else 0.0)))
+    scenes = [scene_for(G, g, f, dt, te, integ) for G, g, f, dt, integ, te in specs]
+    # every case is one point of a sweep (warpcapsule.sweep): in parallel, resumable, files under out/runs
+    sw = sweep.Sweep.from_scenes(scenes, {"G": [sp[0] for sp in specs], "grid": [f"{sp[1][0]}x{sp[1][1]}" for sp in specs],
+                                          "forces": [sp[2] for sp in specs]}, name="seed_figures",
+                                 outputs=("D_inf", "status", "reason", "wall", "steps"))
+    rows = sweep.run_sweep(sw, out / "runs", workers=a.workers, device=a.device.split(":")[0])
+    cases = []
+    for (G, g, f, dt, integ, _), row in zip(specs, rows):
+        if not (out / "runs" / row["file"]).exists():  # a point that failed before writing a frame
+            print(f"{f:6s} G={G:<7} {g}: {row['status']} ({row.get('reason', '')}): left out of the figures", flush=True)
+            continue
+        cases.append(case_from_file(G, g, f, dt, integ, out / "runs" / row["file"], row))
+    for c in cases:
+        if c["forces"] == "seed":
+            print(f"seed   G={c['G']:<7} {c['grid']}: {c['status']:9s} onset {c['onset']} plateau "
+                  f"{plateau(c)[0]:.4f} ({c['wall']:.1f} s)", flush=True)
+        else:
+            print(f"energy G={c['G']:<7} {c['grid']}: {c['status']:9s} D_inf {plateau(c)[0]:.4f} ({c['wall']:.1f} s)",
+                  flush=True)
     write_outputs(cases, out)
     print(f"wrote {out} in {time.perf_counter() - t0:.0f} s")
 

@@ -305,3 +305,16 @@ def test_a_fixed_step_above_the_explicit_estimate_is_refused(capsys):
     err = refused(["check", *fixed], capsys, "time.dt = 0.01", "explicit stability estimate", "0.000602", "check_dt")
     assert "128x64" in err
     assert cli.main(["check", *fixed, "--set", "time.check_dt=false"]) == 0
+
+
+def test_the_scenes_elongation_limit_stops_a_run_with_its_reason(tmp_path, capsys):
+    """checks.max_deformation: a run stops (status stopped, exit 3) at the first frame whose D_xy
+    exceeds it, keeping its frames; 1 (the default) never stops one."""
+    out = tmp_path / "d.h5"
+    rc = cli.main(["run", "--set", "capsule.grid=[8, 4]", "--set", "time.t_end=1.0", "--set", "checks.max_deformation=0.1",
+                   "-q", "-o", str(out)])
+    assert rc == 3
+    assert "above 0.1: the grid no longer resolves the shape" in capsys.readouterr().err
+    run = output.read_run(out)
+    assert run.status == "stopped" and run.D_xy[-1] > 0.1 and run.D_xy[-2] <= 0.1 and run.t[-1] < 1.0
+    refused(["check", "--set", "checks.max_deformation=1.5"], capsys, "checks.max_deformation = 1.5", "(0, 1]")

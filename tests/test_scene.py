@@ -119,3 +119,14 @@ def test_the_bundled_default_scene_is_the_schema_default():
     _, text = cli.resolve_scene("default")
     assert sc.load(text=text) == sc.default()
     assert sc.default().time.dt == "auto" and sc.default().time.integrator == "rk23"
+
+
+def test_numpy_values_become_python_ones_and_the_scene_writes_valid_toml():
+    """A scene built from numpy scalars (a script's np.float64 time step, np.int64 grid) holds Python
+    values and writes TOML that reads back equal: sweeps and run files carry a scene as TOML."""
+    import numpy as np
+
+    s = sc.from_dict({"time": {"dt": np.float64(0.00123), "t_end": 1.0, "integrator": "rk2"},
+                      "capsule": {"grid": [np.int64(16), 8]}})
+    assert type(s.time.dt) is float and all(type(v) is int for v in s.capsule.grid)
+    assert sc.load(text=s.to_toml()) == s

@@ -207,6 +207,16 @@ def capsule_tag(i: int, n: int) -> str:
     return "capsule" if n == 1 else f"capsule.{i}"
 
 
+def _plain(v):
+    """Python scalars for numpy ones (np.float64(0.1) is a float, but writes itself as
+    "np.float64(0.1)", which no TOML reader takes), in lists too."""
+    if hasattr(v, "item") and hasattr(v, "dtype") and getattr(v, "ndim", 1) == 0:
+        return v.item()
+    if isinstance(v, (list, tuple)):
+        return type(v)(_plain(x) for x in v)
+    return v
+
+
 def _section(name: str, raw: dict | None, label: str | None = None) -> Section:
     """A validated section; `label` names it in messages (default: its name)."""
     raw = {} if raw is None else raw
@@ -219,7 +229,7 @@ def _section(name: str, raw: dict | None, label: str | None = None) -> Section:
         raise SceneError(f"{label}.{unknown[0]}: unknown key; allowed keys of [{name}] are {', '.join(schema)}")
     vals = {}
     for k, spec in schema.items():
-        v = raw.get(k, spec.default)
+        v = _plain(raw.get(k, spec.default))
         _check_value(label, k, spec, v)
         if isinstance(v, int) and isinstance(spec.default, float) and not isinstance(v, bool):
             v = float(v)

@@ -283,6 +283,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "aspect_growth": Key(100.0, NUM, "fatal: growth of a triangle's aspect ratio over the unstressed one",
                              check=lambda v: None if v > 1 else "must be > 1"),
         "volume": Key(0.02, NUM, "fatal |V/V0 - 1|", check=_positive),
+        "max_deformation": Key(1.0, NUM, "stop once a capsule's D_xy exceeds this at a frame (an elongation the grid "
+                               "cannot follow; 1: never, D_xy < 1)", check=lambda v: None if 0 < v <= 1 else "must be in (0, 1]"),
         "gap": Key(0.1, NUM, "several capsules: fatal gap between two of them, in mean edge lengths of the capsule whose elements "
                    "are the source (the near field between capsules resolves a tenth of an edge; with "
                    "numerics.cross_near = false the check uses at least 0.5)", check=_positive),

@@ -111,6 +111,8 @@ class Simulation:
         self.path, self.progress, self.meta, self.overwrite = path, progress, meta or {}, overwrite
         self.checks = [] if checks is None else list(checks)
         self.frame_callbacks, self.frame_checks = list(frame_callbacks), list(frame_checks)
+        if self.scene.checks.max_deformation < 1.0:  # the scene's own elongation limit
+            self.frame_checks.append(deformation_limit(self.scene.checks.max_deformation))
         self.analyses = an.analyses_for(self)
         self.monitor = health.HealthMonitor(model) if checks is None else None
         self.compression = health.Compression(self) if hasattr(self.velocity.forces, "energy") else None

@@ -114,6 +114,15 @@ class Sweep:
         extra = {NEEDS[o]: True for o in outputs if o in NEEDS}
         scenes = [s.replace(**extra) if extra else s for s in scenes]
         points = [{k: v[i] for k, v in labels.items()} for i in range(len(scenes))]
+        from . import scene as sc
+
+        for k, s in enumerate(scenes):  # a point travels as TOML: it must read back as the same scene
+            try:
+                again = sc.load(text=s.to_toml())
+            except SceneError as e:
+                raise SceneError(f"Sweep.from_scenes: scene {k} {points[k]} does not read back from its TOML: {e}") from None
+            if again != s:
+                raise SceneError(f"Sweep.from_scenes: scene {k} {points[k]} reads back from its TOML as another scene")
         return cls(name=name, base_text="", axes=labels, combine="zip", outputs=tuple(outputs), window=float(window),
                    precision=precision, description=description, points=points, scenes=list(scenes))
 
