@@ -269,3 +269,14 @@ def test_several_capsules_sum_their_stress_and_spread_per_capsule(tmp_path):
     sel = t >= t[-1] - 0.1
     np.testing.assert_allclose(row["Sxy"], r.diagnostics["Sxy_set"][sel].mean(), rtol=1e-12)
     np.testing.assert_allclose(row["D_spread"], np.ptp(r.D_xy[sel], axis=0).max(), rtol=1e-12)
+
+
+def test_point_ids_follow_the_code(monkeypatch):
+    """A point's id hashes the code (version and a hash of the package's and kernels' source) as well
+    as the scene: a changed code reruns every point instead of reusing results of another code."""
+    sw = sweep.load_sweep(text='[axes]\n"membrane.G" = [0.1]\n')
+    cv = sweep.code_version()
+    assert cv.startswith(__import__("warpcapsule").__version__ + "+") and len(cv.split("+")[1]) == 12
+    before = sw.point_id(0)
+    monkeypatch.setattr(sweep, "code_version", lambda: cv + "-changed")
+    assert sw.point_id(0) != before

@@ -23,8 +23,9 @@ schema refuses, zip axes of unequal length) is refused before any task starts, n
 outputs that need an output section switch it on for every point (Sxy, N1, N2: output.stresslet;
 T_prime: output.tank_treading); nothing else is added.
 
-Each point writes DIR/points/<id>.h5, id = a hash of its resolved scene, the precision and the
-warpcapsule version: a rerun finds the file and skips a point that completed or stopped (a health
+Each point writes DIR/points/<id>.h5, id = a hash of its resolved scene, the precision and the code
+(warpcapsule's version and a hash of its source, `code_version()`: a code change gives new ids, so a
+rerun never mixes results of two versions of the code): a rerun finds the file and skips a point that completed or stopped (a health
 check's stop is the point's deterministic outcome under that code, recorded with its reason), resumes
 one that was interrupted, failed or killed (warpcapsule resume), and runs afresh one whose file holds
 no complete frame or cannot be read. A point that fails records "failed" and its reason in the table
@@ -43,6 +44,7 @@ another in this process, with the same files and table.
 from __future__ import annotations
 
 import csv
+import functools
 import hashlib
 import itertools
 import json
@@ -127,10 +129,24 @@ class Sweep:
                    precision=precision, description=description, points=points, scenes=list(scenes))
 
 
-def point_id(scene, precision: str = "fp64") -> str:
+@functools.cache
+def code_version() -> str:
+    """warpcapsule's version and a hash of its source (every .py of the package and its kernels): a
+    point id changes with any change of the code that computes it, not only with a release."""
     from . import __version__
+    from . import kernels
 
-    text = f"{scene.to_toml()}\n# precision = {precision}\n# warpcapsule {__version__}\n"
+    h = hashlib.sha256()
+    # the package and its kernels (inside it when installed, the top-level kernels/ in a source tree)
+    for root in sorted({Path(__file__).resolve().parent, Path(kernels.__file__).resolve().parent}):
+        for f in sorted(root.rglob("*.py")):
+            h.update(f"{root.name}/{f.relative_to(root)}".encode())
+            h.update(f.read_bytes())
+    return f"{__version__}+{h.hexdigest()[:12]}"
+
+
+def point_id(scene, precision: str = "fp64") -> str:
+    text = f"{scene.to_toml()}\n# precision = {precision}\n# warpcapsule {code_version()}\n"
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -463,7 +479,7 @@ def run_sweep(sw: Sweep, out, scheduler: str | None = None, workers: int | None 
     (out / "points").mkdir(parents=True, exist_ok=True)
     ids = [sw.point_id(k) for k in range(len(sw.points))]
     files = [out / "points" / f"{i}.h5" for i in ids]
-    manifest = {"name": sw.name, "description": sw.description, "combine": sw.combine, "axes": sw.axes,
+    manifest = {"name": sw.name, "description": sw.description, "code_version": code_version(), "combine": sw.combine, "axes": sw.axes,
                 "outputs": list(sw.outputs), "window": sw.window, "precision": sw.precision, "base": sw.base_text,
                 "points": [{"index": k, "id": ids[k], "values": sw.points[k], "file": f"points/{ids[k]}.h5"}
                            for k in range(len(ids))]}
