@@ -99,9 +99,10 @@ def launch_wrap(k, x, a_inv, a, frac, y):
     wp.launch(k.wrap, dim=x.shape[0], device=x.device, inputs=[x, a_inv, a], outputs=[frac, y])
 
 
-def launch_real_space(k, grid, xt, ft, ys, q, shifts, shift_n, widths, xi, rc, u, count):
-    wp.launch(k.real_space, dim=xt.shape[0], device=xt.device,
-              inputs=[grid, xt, ft, ys, q, shifts, shift_n, widths, xi, rc], outputs=[u, count])
+def launch_real_space(k, grid, xt, ft, ys, q, shifts, shift_n, widths, xi, rc, u, count, pool=None):
+    """pool: CPU threads (warpcapsule.threads), each taking a contiguous block of targets."""
+    common.launch_split(k.real_space, xt.shape[0], [grid, xt, ft, ys, q, shifts, shift_n, widths, xi, rc], [u, count],
+                        {1, 2, 10, 11}, pool, xt.device)
 
 
 def launch_add_scaled(k, a, s, out):

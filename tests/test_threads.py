@@ -72,3 +72,24 @@ def test_mixed_precision_far_field_is_close_to_fp64_and_closer_than_fp32(device)
         runs[prec] = s.series("D_xy")
     d = np.abs(runs["mixed"] - runs["fp64"]).max()
     assert 0 < d < 1e-7
+
+
+def test_the_periodic_real_space_on_threads_gives_the_bits_of_one():
+    """The Ewald sum's real-space launch split over threads: the same bits as one launch."""
+    pytest.importorskip("finufft")
+    from warpcapsule.ewald import Ewald
+
+    rng = np.random.default_rng(3)
+    n = 600
+    xs = rng.uniform(0, 5, (n, 3))
+    q = rng.standard_normal((n, 3))
+    q -= q.mean(axis=0)
+    out = []
+    for pool in (None, threads.pool_for(3, wp.get_device("cpu"))):
+        ew = Ewald("cpu", wp.float64, n, n, (5.0, 5.0, 5.0), tol=1e-6, pool=pool)
+        x = wp.array(xs, dtype=wp.vec3d)
+        u = wp.zeros(n, dtype=wp.vec3d)
+        ew.real_space(x, x, wp.array(q, dtype=wp.vec3d), u)
+        out.append((u.numpy(), ew.count.numpy()))
+    np.testing.assert_array_equal(out[0][0], out[1][0])
+    np.testing.assert_array_equal(out[0][1], out[1][1])

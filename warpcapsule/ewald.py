@@ -94,9 +94,10 @@ class Ewald:
     NEIGHBOURS = 200.0
 
     def __init__(self, device, scalar, n_targets: int, n_sources: int, box, tol: float = 1e-8,
-                 rc: float | None = None, strain: float = 0.0):
+                 rc: float | None = None, strain: float = 0.0, pool=None):
+        """pool: CPU threads for the real-space launch (warpcapsule/threads.py; FINUFFT threads itself)."""
         self.finufft = _finufft()
-        self.device, self.scalar = device, scalar
+        self.device, self.scalar, self.pool = device, scalar, pool
         self.T = common.build(scalar).types
         self.k = kew.build(scalar)
         self.box = tuple(float(v) for v in box)
@@ -151,7 +152,7 @@ class Ewald:
         kew.launch_wrap(k, xt, self.a_inv, self.a_mat, self.frac_t, self.y_t)
         self.grid.build(self.y_s, self.rc)
         kew.launch_real_space(k, self.grid.id, self.y_t, self.frac_t, self.y_s, q, self.shifts, self.shift_n, self.widths,
-                              self.scalar(self.xi), self.scalar(self.rc), out, self.count)
+                              self.scalar(self.xi), self.scalar(self.rc), out, self.count, self.pool)
 
     def fourier(self, q) -> np.ndarray:
         """The Fourier part at the targets (host arrays; frac_* from the last real_space call)."""

@@ -126,7 +126,8 @@ class EwaldFarField(_FarField):
         if d.type != "periodic":
             raise ValueError('the ewald far field is the periodic box\'s: domain.type = "periodic"')
         rc = None if d.ewald_rc == "auto" else float(d.ewald_rc)
-        self.ewald = Ewald(model.device, model.scalar, model.n_nodes, self.n_src, d.box, tol=d.ewald_tol, rc=rc)
+        self.ewald = Ewald(model.device, model.scalar, model.n_nodes, self.n_src, d.box, tol=d.ewald_tol, rc=rc,
+                           pool=model.pool)
         self.strain = 0.0
 
     def set_time(self, t: float):
