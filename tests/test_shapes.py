@@ -86,3 +86,17 @@ def test_relaxation_time_of_a_slightly_deformed_sphere():
     fit = relaxation.fit_relaxation(s.series("t"), s.series("D_xy"), 0.0, ts, G)
     np.testing.assert_allclose(fit.tau, 12.08, rtol=0.05)
     assert fit.residual < 1e-3 and 0 < fit.tau_err < 0.01 * fit.tau  # curve_fit's standard error
+
+
+def test_local_relaxation_times_are_flat_for_one_exponential_and_rise_for_two():
+    """fit_relaxation's `local` taus over thirds of its window: one exponential gives its tau in
+    every third (1e-10); a sum of two (8 and 2) gives taus that rise towards 8 and stay below it."""
+    s = np.linspace(0.0, 30.0, 301)
+    G, ts = 0.1, 1.0
+    t = ts + G * s
+    one = relaxation.fit_relaxation(t, 0.05 * np.exp(-s / 7.0), 0.0, ts, G, start=2.0, floor=1e-12)
+    np.testing.assert_allclose([v for _, _, v in one.local], 7.0, rtol=1e-10)
+    two = relaxation.fit_relaxation(t, 0.03 * np.exp(-s / 8.0) + 0.03 * np.exp(-s / 2.0), 0.0, ts, G, start=2.0,
+                                    floor=1e-12)
+    taus = [v for _, _, v in two.local]
+    assert len(taus) == 3 and taus[0] < taus[1] < taus[2] < 8.0 and taus[2] > 7.9

@@ -5,7 +5,8 @@ D_xy - D_xy^0 decays as a sum of exponentials; late in the decay the slowest one
 ln(D_xy - D_xy^0) is a straight line against the dimensionless time t E h / (mu a) = (kt - kt_stop) / G.
 `fit_relaxation` fits that line over a window (scipy.optimize.curve_fit) and returns tau = -1 / slope
 (units mu a / (E h)) with its standard error from the fit's covariance, the window, and the rms
-residual of the fit in ln(D - D^0). The theory's two times for a sphere are
+residual of the fit in ln(D - D^0), and `local`: tau over three consecutive thirds of the window
+(equal for a single exponential; a rise says the decay is not one, so quote the window). The theory's two times for a sphere are
 12.08 and 1.358 (theory.relaxation_times); the seed's own computation gave 12.7 (sphere) and 7.0
 (b/c = 2 spheroid).
 """
@@ -25,6 +26,20 @@ class RelaxationFit:
     points: int
     amplitude: float  # D - D0 at the start of the window
     tau_err: float = float("nan")  # standard error of tau (the fit's covariance; nan with 3 points or fewer)
+    local: tuple = ()  # ((start, end, tau), ...): the same fit over consecutive parts of the window
+
+
+def local_taus(s, ly, parts: int = 3) -> tuple:
+    """tau fitted separately over `parts` consecutive, equal-length parts of a window (s the
+    dimensionless times, ly = ln(D - D0) there): constant for one exponential, rising from the faster
+    modes' mix towards the slowest time when several decay at once."""
+    out = []
+    edges = np.linspace(s[0], s[-1], parts + 1)
+    for a, b in zip(edges[:-1], edges[1:]):
+        sel = (s >= a - 1e-12) & (s <= b + 1e-12)
+        if sel.sum() >= 3:
+            out.append((float(a), float(b), float(-1.0 / np.polyfit(s[sel], ly[sel], 1)[0])))
+    return tuple(out)
 
 
 def fit_relaxation(t, D, D0: float, t_stop: float, G: float, start: float | None = None,
@@ -62,4 +77,4 @@ def fit_relaxation(t, D, D0: float, t_stop: float, G: float, start: float | None
     err = float(np.sqrt(cov[1, 1]) / slope ** 2) if w.size > 3 and np.all(np.isfinite(cov)) else float("nan")
     return RelaxationFit(tau=float(tau), window=(float(s[w[0]]), float(s[w[-1]])),
                          residual=float(np.sqrt(np.mean(res**2))), points=int(w.size), amplitude=float(y[w[0]]),
-                         tau_err=err)
+                         tau_err=err, local=local_taus(s[w], ly))

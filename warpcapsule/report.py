@@ -168,7 +168,10 @@ def write_report(path, out=None, frames=None, field: str | None = None, movie: s
                           f"{fit.tau_err:.2g} mu a/(E h) (ln(D - D_0) fitted over t E h/(mu a) = {fit.window[0]:.3g}-"
                           f"{fit.window[1]:.3g}, {fit.points} frames, rms residual {fit.residual:.2g}; the linear "
                           "theory's slow time for a sphere, this law: "
-                          f"{theory.relaxation_times(law, C=C)[0]:.4g})"]
+                          f"{theory.relaxation_times(law, C=C)[0]:.4g})",
+                      "Over thirds of that window: " + ", ".join(f"tau = {v:.4g} over {a:.3g}-{b:.3g}"
+                                                                  for a, b, v in fit.local)
+                      + " (equal for one exponential; a trend says the decay mixes modes)"]
         except ValueError as e:
             lines += ["", f"Relaxation after kt = {stops[0]:g}: no fit ({e})"]
     if "eta_r" in run.diagnostics and len(t) > 10:  # a periodic box: the bulk stress over the second half
