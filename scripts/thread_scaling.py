@@ -11,9 +11,9 @@ and the table shows what share of a step they leave (Amdahl's ceiling).
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
+import benchmark  # scripts/benchmark.py: the timing loop
 import numpy as np
 import warp as wp
 
@@ -23,13 +23,9 @@ from warpcapsule import simulation as sim
 from warpcapsule import threads
 
 
-def timed(fn, min_time=0.5, reps_min=3):
-    fn()
-    n, t0 = 0, time.perf_counter()
-    while n < reps_min or time.perf_counter() - t0 < min_time:
-        fn()
-        n += 1
-    return (time.perf_counter() - t0) / n
+def timed(fn, min_time):
+    """benchmark.py's timing loop (a warm-up, then repeats for min_time and at least 3) on the CPU."""
+    return benchmark.timed(fn, lambda: None, min_time=min_time)
 
 
 def case(N, M, n_threads, min_time):

@@ -19,11 +19,11 @@ import os
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
-import h5py
 import numpy as np
 
 from .errors import SceneError
 from .output import open_run
+from .xdmf import is_node_field
 
 FORMATS = ("vtu", "xdmf")
 
@@ -49,11 +49,8 @@ def read_surfaces(path):
         start = mesh["capsule_node_start"][...]
         fields = {}
         for name, ds in f["frames"].items():
-            if name == "x" or not isinstance(ds, h5py.Dataset) or ds.ndim < 2 or ds.shape[1] != X.shape[0]:
-                continue
-            if ds.dims[1].label != "node":
-                continue
-            fields[name] = ds[:n_frames]
+            if name != "x" and is_node_field(ds, X.shape[0]):
+                fields[name] = ds[:n_frames]
     capsule = np.repeat(np.arange(len(start) - 1), np.diff(start))
     return t, x, X, cells.astype(np.int64), fields, capsule
 

@@ -62,17 +62,10 @@ def write_report(path, out=None, frames=None, field: str | None = None, movie: s
     if (field or movie or view_times) and not has_x:
         raise SceneError(f"{path}: the run wrote no node positions per frame (output.frames = false): "
                          "no surface views (--frames, --field, --movie)")
-    if has_x and field:
-        _, x, _, _, fields, capsule = views._surfaces(path)
-        views.field_values(field, x[:1], {k: v[:1] for k, v in fields.items()}, capsule)
-    if movie not in (None, "gif", "mp4"):
-        raise SceneError(f"--movie-format {movie!r}: allowed values are gif, mp4")
-    if movie == "mp4":
-        from matplotlib import animation
-
-        if not animation.writers.is_available("ffmpeg"):
-            raise SceneError("--movie-format mp4 needs ffmpeg on the PATH; gif (the default) needs nothing more")
-    has_x = has_x and run.n_frames > 0
+    if movie is not None:
+        views.check_movie_format(movie)
+    # the surfaces read once, before anything is written (a field the run lacks is refused here)
+    surf = views.load(path, field) if has_x and run.n_frames > 0 else None
     out = Path(out) if out else path.with_name(path.stem + "_report")
     if out.exists() and not out.is_dir():
         raise SceneError(f"--out {str(out)!r}: exists and is not a folder")
@@ -236,13 +229,13 @@ def write_report(path, out=None, frames=None, field: str | None = None, movie: s
         fig.savefig(p, dpi=130)
         plt.close(fig)
         written.append(p)
-    if has_x:
-        p = views.surface_figure(path, out, view_times, field)
+    if surf is not None:
+        p = views.surface_figure(surf, out, view_times)
         written.append(p)
         lines += ["", f"Surface views: {p.name} (the frames nearest to kt = "
                   f"{', '.join(f'{t[k]:.3g}' for k in views.pick_frames(t, view_times))})"]
         if movie:
-            written.append(views.movie(path, out, field, movie))
+            written.append(views.movie(surf, out, movie))
             lines.append(f"Movie: {written[-1].name}")
     else:
         lines += ["", "No surface views: the run wrote no node positions per frame (output.frames = false)."]

@@ -349,6 +349,11 @@ def _device_for_worker(device: str) -> str:
     return f"cuda:{idx}"
 
 
+def failed_row(outputs, reason: str) -> dict:
+    """The row of a point with no result: every output nan, status failed, the reason."""
+    return {**{o: float("nan") for o in outputs}, "status": "failed", "reason": reason}
+
+
 def run_point(scene_toml: str, path: str, device: str = "cpu", precision: str = "fp64", outputs=DEFAULT_OUTPUTS,
               window: float = 1.0, n_threads: int | None = None) -> dict:
     """Run (or skip, or resume) one point into `path` and return its row of outputs. Exceptions become a
@@ -363,10 +368,8 @@ def run_point(scene_toml: str, path: str, device: str = "cpu", precision: str = 
     action = "skipped"
     try:
         if p.exists() and is_locked(p):  # another sweep (or a live task) writes it: never touch it
-            row = {o: float("nan") for o in outputs}
-            row.update(status="failed", reason=f"{p.name} is being written by another process; rerun the sweep "
-                                               "once that one ends", action="busy", task_wall=0.0)
-            return row
+            return dict(failed_row(outputs, f"{p.name} is being written by another process; rerun the sweep "
+                                            "once that one ends"), action="busy", task_wall=0.0)
         init_warp()
         from .model import Model
         from .simulation import Simulation
@@ -397,8 +400,7 @@ def run_point(scene_toml: str, path: str, device: str = "cpu", precision: str = 
                 sim.run()  # a failure here is the point's: recorded below, its file kept
         row = summarise(p, outputs, window)
     except Exception as e:  # noqa: BLE001 - recorded in the table, the sweep goes on
-        row = {o: float("nan") for o in outputs}
-        row.update(status="failed", reason=f"{type(e).__name__}: {e}")
+        row = failed_row(outputs, f"{type(e).__name__}: {e}")
     row["action"] = action
     row["task_wall"] = time.perf_counter() - t0
     return row
@@ -528,8 +530,7 @@ def run_sweep(sw: Sweep, out, scheduler: str | None = None, workers: int | None 
                 try:
                     rows[k] = fut.result()
                 except Exception as e:  # noqa: BLE001 - a task Dask gave up on (its worker died too often)
-                    rows[k] = {o: float("nan") for o in sw.outputs}
-                    rows[k].update(status="failed", reason=f"{type(e).__name__}: {e}", action="lost")
+                    rows[k] = dict(failed_row(sw.outputs, f"{type(e).__name__}: {e}"), action="lost")
                 bar.update(1)
             bar.close()
         finally:

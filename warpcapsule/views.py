@@ -14,6 +14,7 @@ deformation). The default is T_max when the run has it, else radius.
 from __future__ import annotations
 
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -23,10 +24,29 @@ UNITS = {"T_max": r"$\tau_1$ / $\mu k a$", "T_min": r"$\tau_2$ / $\mu k a$", "th
          "radius": "distance from centroid / a"}
 
 
-def _surfaces(path):
+MOVIE_FORMATS = ("gif", "mp4")
+
+
+def check_movie_format(fmt: str):
+    """SceneError unless `fmt` is a movie format this machine can write."""
+    if fmt not in MOVIE_FORMATS:
+        raise SceneError(f"--movie-format {fmt!r}: allowed values are {', '.join(MOVIE_FORMATS)}")
+    if fmt == "mp4":
+        from matplotlib import animation
+
+        if not animation.writers.is_available("ffmpeg"):
+            raise SceneError("--movie-format mp4 needs ffmpeg on the PATH; gif (the default) needs nothing more")
+
+
+def load(path, field: str | None = None) -> SimpleNamespace:
+    """A run's surfaces read once for every picture: t, x (frames, n, 3), cells, the colouring field's
+    values v (frames, n) and its name; SceneError for a field the run lacks (naming the allowed ones)."""
     from .export import read_surfaces
 
-    return read_surfaces(path)
+    t, x, _, cells, fields, capsule = read_surfaces(path)
+    field = field or ("T_max" if "T_max" in fields else "radius")
+    return SimpleNamespace(name=Path(path).name, t=t, x=x, cells=cells, field=field,
+                           v=field_values(field, x, fields, capsule))
 
 
 def field_values(name: str, x, fields, capsule):
@@ -83,13 +103,12 @@ def _limits(x):
 VIEWS = ((90.0, -90.0, "down the vorticity axis (x right, y up)"), (20.0, -60.0, "oblique"))
 
 
-def surface_figure(path, out: Path, times=None, field: str | None = None) -> Path:
+def surface_figure(surf: SimpleNamespace, out: Path, times=None) -> Path:
+    """surface.png of `load`'s surfaces at the frames nearest to the kt values `times`."""
     import matplotlib.pyplot as plt
     from matplotlib import colors
 
-    t, x, _, cells, fields, capsule = _surfaces(path)
-    field = field or ("T_max" if "T_max" in fields else "radius")
-    v = field_values(field, x, fields, capsule)
+    t, x, cells, v, field = surf.t, surf.x, surf.cells, surf.v, surf.field
     ks = pick_frames(t, times)
     norm = colors.Normalize(*np.percentile(v[ks], [0.5, 99.5]))
     cmap = plt.get_cmap("viridis")
@@ -103,25 +122,21 @@ def surface_figure(path, out: Path, times=None, field: str | None = None) -> Pat
     fig.subplots_adjust(left=0.0, right=0.88, bottom=0.02, top=0.93, wspace=0.0, hspace=0.05)
     cax = fig.add_axes([0.9, 0.15, 0.02, 0.7])
     fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), cax=cax, label=UNITS.get(field, field))
-    fig.suptitle(f"{Path(path).name}: surfaces coloured by {field} (top: {VIEWS[0][2]})", fontsize=9)
+    fig.suptitle(f"{surf.name}: surfaces coloured by {field} (top: {VIEWS[0][2]})", fontsize=9)
     p = out / "surface.png"
     fig.savefig(p, dpi=130)
     plt.close(fig)
     return p
 
 
-def movie(path, out: Path, field: str | None = None, fmt: str = "gif", max_frames: int = 200, fps: int = 10) -> Path:
-    """Every frame (at most max_frames, evenly sampled) in both views; shared colour scale and box."""
+def movie(surf: SimpleNamespace, out: Path, fmt: str = "gif", max_frames: int = 200, fps: int = 10) -> Path:
+    """Every frame of `load`'s surfaces (at most max_frames, evenly sampled) in both views; shared
+    colour scale and box."""
     import matplotlib.pyplot as plt
     from matplotlib import animation, colors
 
-    if fmt not in ("gif", "mp4"):
-        raise SceneError(f"--movie-format {fmt!r}: allowed values are gif, mp4")
-    if fmt == "mp4" and not animation.writers.is_available("ffmpeg"):
-        raise SceneError("--movie-format mp4 needs ffmpeg on the PATH; gif (the default) needs nothing more")
-    t, x, _, cells, fields, capsule = _surfaces(path)
-    field = field or ("T_max" if "T_max" in fields else "radius")
-    v = field_values(field, x, fields, capsule)
+    check_movie_format(fmt)
+    t, x, cells, v, field = surf.t, surf.x, surf.cells, surf.v, surf.field
     ks = np.unique(np.linspace(0, len(t) - 1, min(len(t), max_frames)).round().astype(int))
     norm = colors.Normalize(*np.percentile(v, [0.5, 99.5]))
     cmap = plt.get_cmap("viridis")
@@ -137,7 +152,7 @@ def movie(path, out: Path, field: str | None = None, fmt: str = "gif", max_frame
         for ax, (elev, azim, _) in zip(axes, VIEWS):
             ax.cla()
             _draw(ax, x[k], cells, v[k], norm, cmap, lim, elev, azim)
-        title.set_text(f"{Path(path).name}: kt = {t[k]:.3f}, coloured by {field}")
+        title.set_text(f"{surf.name}: kt = {t[k]:.3f}, coloured by {field}")
         return axes
 
     anim = animation.FuncAnimation(fig, frame, frames=list(ks), blit=False)

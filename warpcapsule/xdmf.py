@@ -55,13 +55,19 @@ def _slab(name: str, ds, k: int, comp: int | None = None) -> str:
             f'<DataItem Dimensions="3 {rank}" Format="XML">{sel}</DataItem>{_hdf(name, ds)}</DataItem>')
 
 
+def is_node_field(ds, n_nodes: int) -> bool:
+    """A per-node frame dataset: (frames, nodes[, k]) with its second axis labelled node."""
+    return (isinstance(ds, h5py.Dataset) and ds.ndim >= 2 and ds.shape[1] == n_nodes
+            and ds.dims[1].label == "node")
+
+
 def node_fields(f: h5py.File, n_nodes: int) -> list:
     """[(attribute name, dataset, column or None, XDMF type)] for every per-node frame field."""
     out = []
     groups = [("frames", f["frames"])] + ([("checkpoint", f["checkpoint"])] if "checkpoint" in f else [])
     for gname, g in groups:
         for name, ds in g.items():
-            if not isinstance(ds, h5py.Dataset) or ds.ndim < 2 or ds.shape[1] != n_nodes or name == "x":
+            if name == "x" or not is_node_field(ds, n_nodes):
                 continue
             if gname == "checkpoint" and name != "u":
                 continue
