@@ -65,7 +65,7 @@ def main(argv=None):
     # every run is one point of a sweep (warpcapsule.sweep): in parallel, resumable, files under out/runs
     sw = sweep.Sweep.from_scenes(scenes, {"G": [G for G, _ in cases], "grid": [f"{g[0]}x{g[1]}" for _, g in cases]},
                                  name="converged_dinf", outputs=("D_inf", "status", "reason", "wall", "steps"), window=2.0)
-    rows = sweep.run_sweep(sw, out / "runs", workers=a.workers, device=a.device.split(":")[0])
+    rows = sweep.run_sweep(sw, out / "runs", echo=print, workers=a.workers, device=a.device.split(":")[0])
     res = [result(G, g, s, out / "runs" / row["file"], row) for (G, g), s, row in zip(cases, scenes, rows)]
     for r in res:
         g = r["grid"]

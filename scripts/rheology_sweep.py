@@ -2,7 +2,8 @@
 
 For G = 0.0125, 0.025, 0.05, 0.1, 0.2 (spheres, seed law, stable scheme): run with fields, stresslet
 and tank-treading on, and tabulate the late-time (last kt) values of
-  Sigma_xy / Sigma^S, N1 / Sigma^S (beside the second-order 14.86 G), N2 / Sigma^S, [mu] = 2.5 Sigma_xy/Sigma^S,
+  Sigma_xy / Sigma^S, N1 / Sigma^S and N2 / Sigma^S (beside the O(G) theory, theory.steady_rheology: 19.0 G, -4.143 G;
+  the seed quotes 14.86 G for N1), theta (beside pi/4 - 6.0625 G), [mu] = 2.5 Sigma_xy/Sigma^S,
   T' (from the trace velocity, and from the markers), the mean tangential speed,
   the largest principal tension on the membrane and where it is, the smallest thickness h'/h and where,
 with positions given as the angle in the xy-plane from the capsule's major axis (counterclockwise)
@@ -107,27 +108,31 @@ def main(argv=None):
     # every G is one point of a sweep (warpcapsule.sweep): in parallel, resumable, files under out/runs
     sw = sweep.Sweep.from_scenes(scenes, {"G": list(Gs)}, name="rheology_sweep",
                                  outputs=("D_inf", "status", "reason", "wall", "steps"))
-    rows = sweep.run_sweep(sw, out / "runs", workers=a.workers, device=a.device.split(":")[0])
+    rows = sweep.run_sweep(sw, out / "runs", echo=print, workers=a.workers, device=a.device.split(":")[0])
     res = [result(G, grid, s.time.dt, out / "runs" / row["file"], row) for G, s, row in zip(Gs, scenes, rows)]
     for r in res:
         G = r["G"]
         print(f"G={G:<7} D={r['D']:.4f} Sxy={r['Sxy']:.4f} N1={r['N1']:.4f} N2={r['N2']:.4f} T'={r['Tp']:.3f} "
               f"({r['wall']:.0f} s)", flush=True)
-    rows = ["| G | D_xy | theta/pi | Sigma_xy/Sigma^S | [mu] | N1/Sigma^S | 14.86 G | N2/Sigma^S | T' (velocity) | "
+    rows = ["| G | D_xy | theta/pi | O(G): theta/pi | Sigma_xy/Sigma^S | [mu] | N1/Sigma^S | O(G): N1 | N2/Sigma^S | "
+            "O(G): N2 | T' (velocity) | "
             "T' (markers) | mean u_t | max tension (az/pi from major axis, elevation deg) | min h'/h (az/pi, elev) | "
             "trace: max T1 (az/pi) | trace: max T2 (az/pi) | trace: min h'/h (az/pi) | |A-B|/|B| |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
-    csv = ["G,D,theta_over_pi,Sxy,intrinsic_viscosity,N1,N1_second_order,N2,T_prime,T_prime_markers,u_t,T_max,"
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    csv = ["G,D,theta_over_pi,theta_over_pi_OG,Sxy,intrinsic_viscosity,N1,N1_OG,N2,N2_OG,T_prime,T_prime_markers,u_t,T_max,"
            "T_max_az,T_max_el,h_min,h_min_az,h_min_el,trace_T1_max,trace_T1_az,trace_T2_max,trace_T2_az,trace_h_min,"
            "trace_h_az,stresslet_AB,grid,dt"]
     for r in res:
-        rows.append(f"| {r['G']:g} | {r['D']:.4f} | {r['theta']:.4f} | {r['Sxy']:.4f} | {2.5 * r['Sxy']:.3f} | "
-                    f"{r['N1']:.4f} | {14.86 * r['G']:.4f} | {r['N2']:.4f} | {r['Tp']:.3f} | {r['Tp_markers']:.3f} | "
+        th = theory.steady_rheology(r["G"])  # O(G): a guide at small G only
+        th_theta = 0.25 + th["dtheta"] / np.pi
+        rows.append(f"| {r['G']:g} | {r['D']:.4f} | {r['theta']:.4f} | {th_theta:.4f} | {r['Sxy']:.4f} | "
+                    f"{2.5 * r['Sxy']:.3f} | {r['N1']:.4f} | {th['N1']:.4f} | {r['N2']:.4f} | {th['N2']:.4f} | "
+                    f"{r['Tp']:.3f} | {r['Tp_markers']:.3f} | "
                     f"{r['ut']:.3f} | {r['Tmax']:.3f} ({r['Tmax_at'][0]:+.2f}, {r['Tmax_at'][1]:+.0f}) | "
                     f"{r['hmin']:.4f} ({r['hmin_at'][0]:+.2f}, {r['hmin_at'][1]:+.0f}) | {r['trT1']:.3f} ({r['trT1_at']:+.2f}) | "
                     f"{r['trT2']:.3f} ({r['trT2_at']:+.2f}) | {r['trh']:.4f} ({r['trh_at']:+.2f}) | {r['AB']:.1e} |")
-        csv.append(",".join(str(v) for v in (r["G"], r["D"], r["theta"], r["Sxy"], 2.5 * r["Sxy"], r["N1"], 14.86 * r["G"],
-                                              r["N2"], r["Tp"], r["Tp_markers"], r["ut"], r["Tmax"], *r["Tmax_at"],
+        csv.append(",".join(str(v) for v in (r["G"], r["D"], r["theta"], th_theta, r["Sxy"], 2.5 * r["Sxy"], r["N1"],
+                                              th["N1"], r["N2"], th["N2"], r["Tp"], r["Tp_markers"], r["ut"], r["Tmax"], *r["Tmax_at"],
                                               r["hmin"], *r["hmin_at"], r["trT1"], r["trT1_at"], r["trT2"], r["trT2_at"],
                                               r["trh"], r["trh_at"], r["AB"], f"{grid[0]}x{grid[1]}", r["dt"])))
     head = (f"spheres, seed law, energy forces, grid {grid[0]}x{grid[1]}, RK2, dt = min(0.01, half the explicit "
@@ -144,12 +149,17 @@ def main(argv=None):
         for a_, k in zip(ax, ("Sxy", "N1", "N2")):
             a_.plot(r["t"], r["series"][k], label=f"G={r['G']:g}")
         tt = np.linspace(0, r["t"][-1], 200)
-        ax[0].plot(tt, theory.stresslet_theory(tt, r["G"]), ":", color=ax[0].lines[-1].get_color(), lw=0.8)
+        rt = theory.rotation_theory(tt, r["G"])
+        c = ax[0].lines[-1].get_color()
+        ax[0].plot(tt, rt["Sxy"], ":", color=c, lw=0.8)
+        ax[1].plot(tt, rt["N1"], ":", color=c, lw=0.8)
+        ax[2].hlines(theory.steady_rheology(r["G"])["N2"], 0.5 * tt[-1], tt[-1], color=c, ls=":", lw=0.8)
     for a_, k in zip(ax, ("Sigma_xy", "N1", "N2")):
         a_.set_xlabel("kt")
         a_.set_ylabel(f"{k} / Sigma^S_xy")
     ax[0].legend(fontsize=7)
-    fig.suptitle("Fig. 11: particle stress (dotted: first-order theory)")
+    fig.suptitle("Fig. 11: particle stress (dotted: the small-deformation theory, order 1 for Sigma_xy, O(G) for N1, "
+                 "steady O(G) for N2)", fontsize=9)
     fig.tight_layout()
     fig.savefig(out / "rheology.png", dpi=130)
     print((out / "rheology.md").read_text())

@@ -111,7 +111,7 @@ def main(argv=None):
     sw = sweep.Sweep.from_scenes(scenes, {"G": [sp[0] for sp in specs], "grid": [f"{sp[1][0]}x{sp[1][1]}" for sp in specs],
                                           "forces": [sp[2] for sp in specs]}, name="seed_figures",
                                  outputs=("D_inf", "status", "reason", "wall", "steps"))
-    rows = sweep.run_sweep(sw, out / "runs", workers=a.workers, device=a.device.split(":")[0])
+    rows = sweep.run_sweep(sw, out / "runs", echo=print, workers=a.workers, device=a.device.split(":")[0])
     cases = []
     for (G, g, f, dt, integ, _), row in zip(specs, rows):
         if not (out / "runs" / row["file"]).exists():  # a point that failed before writing a frame

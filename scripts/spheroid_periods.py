@@ -67,7 +67,7 @@ def main(argv=None):
     out = Path(a.out)
     sw = sweep.load_sweep(text=SWEEP.format(thetas=", ".join(repr(float(v)) for v in thetas), grid=f"[{a.grid}]",
                                             t_end=a.t_end, every=5))
-    rows = sweep.run_sweep(sw, out / "runs", workers=a.workers, progress=False)
+    rows = sweep.run_sweep(sw, out / "runs", echo=print, workers=a.workers, progress=False)
     lines = [f"b/c = 2 oblate spheroid, seed law, G = 0.1, grid {a.grid.replace(',', 'x')}, kt 0-{a.t_end:g}; f/k = "
              f"the markers' mean angular speed over whole marker periods ending at kt = {a.t_end:g} (from kt >= "
              f"{a.t_from:g}); the seed: f/k = 0.30", "",

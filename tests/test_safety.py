@@ -314,7 +314,8 @@ def test_the_scenes_elongation_limit_stops_a_run_with_its_reason(tmp_path, capsy
     rc = cli.main(["run", "--set", "capsule.grid=[8, 4]", "--set", "time.t_end=1.0", "--set", "checks.max_deformation=0.1",
                    "-q", "-o", str(out)])
     assert rc == 3
-    assert "above 0.1: the grid no longer resolves the shape" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "above checks.max_deformation = 0.1: the grid no longer resolves the shape" in err and "raise checks.max_deformation" in err
     run = output.read_run(out)
     assert run.status == "stopped" and run.D_xy[-1] > 0.1 and run.D_xy[-2] <= 0.1 and run.t[-1] < 1.0
     refused(["check", "--set", "checks.max_deformation=1.5"], capsys, "checks.max_deformation = 1.5", "(0, 1]")

@@ -14,8 +14,15 @@ The Python API (docs/api.md; what `warpcapsule run` does, in three lines):
   simulate(scene, output=None, device="cpu", precision="fp64", progress=False) -> Simulation (already run)
   read_run(path) -> Run            a run's file: .t, .D_xy, .theta, .diagnostics, .attrs, .scene
   Scene, Simulation, Model, SceneError; the modules theory, placement, report (write_report)
+  log_to_console(level="INFO")     show the `warpcapsule` loggers' messages as the command line does
+
+Messages go to the standard `logging` module (loggers under "warpcapsule"): a run that stops or fails,
+a sweep's failed points, are WARNINGs, which Python shows on stderr unless logging is configured;
+progress and summaries (the end of a run, a sweep's points, the convergence ladders) are INFO, shown by
+log_to_console() or logging.basicConfig(level=logging.INFO).
 """
 
+import logging as _logging
 import os as _os
 import sys as _sys
 from pathlib import Path as _Path
@@ -101,8 +108,23 @@ def simulate(scene, output=None, device: str = "cpu", precision: str = "fp64", p
         _out.check_output_path(output, overwrite)
     sim = Simulation(Model.from_scene(scene, device=device, precision=precision), path=output, progress=progress,
                      overwrite=overwrite)
-    sim.result = sim.run()
+    sim.result = r = sim.run()
+    log = _logging.getLogger("warpcapsule.simulation")
+    if r.status == "completed":
+        log.info("completed: %d steps to kt = %.4g in %.1f s%s", r.steps, r.t, r.wall_time,
+                 f"; wrote {output} ({r.frames} frames)" if output is not None else "")
+    else:  # a stop is a finding: said even where logging is not configured (WARNING reaches stderr)
+        log.warning("%s at kt = %.4g after %d steps: %s%s", r.status, r.t, r.steps, r.reason,
+                    f" (the good frames are in {output})" if output is not None else "")
     return sim
+
+
+def log_to_console(level="INFO"):
+    """Show the `warpcapsule` loggers' messages the way the command line does (INFO and DEBUG on stdout,
+    WARNING and above on stderr); level is a logging level or its name ("DEBUG", "INFO", "WARNING")."""
+    from .cli import setup_logging
+
+    setup_logging(_logging.getLevelName(level.upper()) if isinstance(level, str) else int(level))
 
 
 _LAZY = {"Scene": ("scene", "Scene"), "SceneError": ("errors", "SceneError"), "Simulation": ("simulation", "Simulation"),
@@ -110,7 +132,7 @@ _LAZY = {"Scene": ("scene", "Scene"), "SceneError": ("errors", "SceneError"), "S
          "placement": ("placement", None), "report": ("report", None),
          "sweep": ("sweep", None)}
 
-__all__ = ["load_scene", "simulate", "init_warp", "__version__", *_LAZY]
+__all__ = ["load_scene", "simulate", "init_warp", "log_to_console", "__version__", *_LAZY]
 
 
 def __getattr__(name):

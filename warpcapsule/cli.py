@@ -344,7 +344,7 @@ def cmd_convergence(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise SceneError(f"--out {args.out!r}: exists and is not a folder")
-    runs, refs, orders = cv.study(scene, grids, dts, integrators, precisions, outputs, args.device, tols)
+    runs, refs, orders = cv.study(scene, grids, dts, integrators, precisions, outputs, args.device, tols, log=print)
     for p in cv.write(out, str(path), runs, refs, orders, outputs, args.device):
         log.info(f"wrote {p}")
     for o in outputs:

@@ -18,6 +18,7 @@ the recommendation.
 from __future__ import annotations
 
 import csv
+import logging
 import math
 import platform
 from dataclasses import dataclass, field
@@ -125,14 +126,16 @@ def run_one(scene, grid, dt, integrator, precision, device, outputs, tol=None) -
 
 
 def study(scene, grids, dts, integrators=("rk2",), precisions=("fp64",), outputs=("D_inf",), device="cpu",
-          tols=None, log=print):
-    """Run the ladders; returns (runs, references, orders) with errors filled in.
+          tols=None, log=None):
+    """Run the ladders; returns (runs, references, orders) with errors filled in. log(message) takes a line
+    per run (default: the `warpcapsule.convergence` logger at INFO; the command line prints them).
 
     grids: list of scene.MeshLevel (or (N, M) of latlong grids), coarse to fine, one family; dts: fixed time steps (coarse to fine) or ["auto"] with
     tols (loose to tight). The space ladder runs every grid with dt = "auto" at space_tol (each grid at
     its own stable step, so the coarse grids stay cheap; its time error is checked by the time ladder),
     the first integrator (rk23 for auto) and the first precision; the time ladder runs the finest grid
     over dts (or tols) for every integrator and precision."""
+    log = log or logging.getLogger(__name__).info
     runs = []
     space_tol = min(tols) if tols else 1e-6
     space = []
@@ -147,8 +150,9 @@ def study(scene, grids, dts, integrators=("rk2",), precisions=("fp64",), outputs
     return runs, refs, orders
 
 
-def analyse(space, time_runs, outputs, dts, log=print):
+def analyse(space, time_runs, outputs, dts, log=None):
     """References (Richardson over the space ladder) and observed orders (space, and time per ladder)."""
+    log = log or logging.getLogger(__name__).warning  # a ladder that is not monotone: worth seeing
     refs, orders = {}, {}
     hs = [r.grid.h for r in space]
     for o in outputs:

@@ -88,6 +88,14 @@ def write_report(path, out=None, frames=None, field: str | None = None, movie: s
     def rate(x):  # the schedule's k(t)/k, so the theory lines relax where the run does
         return next((r for t0, r in reversed(sched) if x + 1e-12 >= t0), 0.0)
 
+    lam = scene.flow.viscosity_ratio
+    tt = np.linspace(0, t[-1], 200) if len(t) > 1 else np.zeros(1)
+    # the O(G) theory (theory.rotation_theory) for capsule 0's membrane, where it applies: a sphere, and with
+    # bending only at lambda = 1 without prestress and with the rest or zero spontaneous curvature
+    rot = None
+    if sphere and len(t) > 1 and (not bent or (lam == 1 and pre == 0 and mem.spontaneous_curvature in ("rest", 0.0))):
+        rot = theory.rotation_theory(tt, G, law, C, lam=lam, rate=rate, prestress=pre, bending=mem.bending,
+                                     spontaneous_curvature=mem.spontaneous_curvature)
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     # theta of the undeformed sphere at t = 0 is undefined (the trace is a circle): not drawn
     th_ok = slice(1, None) if sphere and len(t) > 1 else slice(None)
@@ -103,16 +111,18 @@ def write_report(path, out=None, frames=None, field: str | None = None, movie: s
                  + (f", lambda = {scene.flow.viscosity_ratio:g}" if scene.flow.viscosity_ratio != 1 else ""),
                  fontsize=9)
     if sphere and len(t) > 1:
-        tt = np.linspace(0, t[-1], 200)
         for t0, r in sched[1:]:
             ax[0].axvline(t0, color="0.6", lw=0.8, ls="--")
             ax[0].text(t0, ax[0].get_ylim()[1], f" k = {r:g}", fontsize=7, va="top", color="0.4")
         if not bent:
-            ax[0].plot(tt, theory.D_theory(tt, G, law=law, C=C, prestress=pre, rate=rate), "k:", label="linear theory")
-        elif pre == 0 and mem.spontaneous_curvature in ("rest", 0.0):  # what theory.D_steady_bending covers
+            ax[0].plot(tt, theory.D_theory(tt, G, law=law, C=C, lam=lam, prestress=pre, rate=rate), "k:",
+                       label="linear theory")
+        elif rot is not None:
             ax[0].axhline(theory.D_steady_bending(G, law, C, mem.bending, mem.spontaneous_curvature), color="k", ls=":",
                           lw=0.8, label="first-order steady D with bending")
-        ax[1].axhline(0.25, color="k", ls=":", lw=0.8, label="pi/4 (first order)")
+        ax[1].axhline(0.25, color="0.6", ls="--", lw=0.6, label=r"$\pi/4$ (first order)")
+        if rot is not None:
+            ax[1].plot(tt, rot["theta"] / np.pi, "k:", label=r"$O(G)$ theory (co-rotation)")
         ax[1].legend(fontsize=7)
     ax[0].set_xlabel("kt")
     ax[0].set_ylabel(r"$D_{xy}$")
@@ -150,6 +160,13 @@ def write_report(path, out=None, frames=None, field: str | None = None, movie: s
             lines.append(f"| {c} | {run.D_xy[-1, c]:.5g} | {run.theta[-1, c] / np.pi:.5g} | "
                          f"{np.asarray(run.diagnostics['volume'])[-1, c]:.6g} | {cc} |")
 
+    if rot is not None and len(sched) == 1:
+        st = theory.steady_rheology(G, law, C, lam=lam, prestress=pre, bending=mem.bending,
+                                    spontaneous_curvature=mem.spontaneous_curvature)
+        lines += ["", "Small-deformation theory of this capsule in steady shear (theory.steady_rheology; capsule 0's "
+                      f"membrane): D_xy = {st['D']:.5g} (first order), theta / pi = {0.25 + st['dtheta'] / np.pi:.5g}, "
+                      f"N1 = {st['N1']:.5g}, N2 = {st['N2']:.5g} (O(G), in Sigma^S_xy). A guide where G is small: "
+                      "docs/results.md compares it with runs."]
     stops = [t0 for (t0, r), (_, r_prev) in zip(scene.flow.schedule[1:], scene.flow.schedule[:-1])
              if r == 0 and r_prev != 0]
     if stops and len(t):  # a relaxation: the slowest time after the flow stops (relaxation.fit_relaxation)
@@ -161,7 +178,7 @@ def write_report(path, out=None, frames=None, field: str | None = None, movie: s
                           f"{fit.tau_err:.2g} mu a/(E h) (ln(D - D_0) fitted over t E h/(mu a) = {fit.window[0]:.3g}-"
                           f"{fit.window[1]:.3g}, {fit.points} frames, rms residual {fit.residual:.2g}; the linear "
                           "theory's slow time for a sphere, this law: "
-                          f"{theory.relaxation_times(law, C=C)[0]:.4g})",
+                          f"{theory.relaxation_times(law, C=C, lam=lam)[0]:.4g})",
                       "Over thirds of that window: " + ", ".join(f"tau = {v:.4g} over {a:.3g}-{b:.3g}"
                                                                   for a, b, v in fit.local)
                       + " (equal for one exponential; a trend says the decay mixes modes)"]
@@ -217,13 +234,17 @@ def write_report(path, out=None, frames=None, field: str | None = None, movie: s
             a.plot(t, col(run.diagnostics[k]))
             a.set_xlabel("kt")
             a.set_ylabel(tex[k])
-        if sphere and not bent and pre == 0:
-            tt = np.linspace(0, t[-1], 200)
-            ax[0].plot(tt, theory.stresslet_theory(tt, G, law=law, C=C, rate=rate), "k:", label="first-order theory")
-            ax[0].legend(fontsize=7)
-            if len(sched) == 1:  # steady shear throughout: the seed's steady value over the late half only
-                ax[1].hlines(14.86 * G, 0.5 * t[-1], t[-1], color="k", ls=":", lw=0.8, label="14.86 G (the seed, steady)")
-                ax[1].legend(fontsize=7, loc="lower right")
+        if rot is not None:  # order 1 for Sigma_xy, O(G) for N1 (transient) and N2 (steady only)
+            ax[0].plot(tt, rot["Sxy"], "k:", label="first-order theory")
+            ax[1].plot(tt, rot["N1"], "k:", label=r"$O(G)$ theory")
+            if len(sched) == 1:  # steady shear throughout: the steady N2 over the late half only
+                st = theory.steady_rheology(G, law, C, lam=lam, prestress=pre, bending=mem.bending,
+                                            spontaneous_curvature=mem.spontaneous_curvature)
+                ax[2].hlines(st["N2"], 0.5 * t[-1], t[-1], color="k", ls=":", lw=0.8,
+                             label=rf"$O(G)$ theory, steady: ${st['N2'] / G:.3f}\,G$")
+                ax[2].legend(fontsize=7, loc="upper right")
+            for a in ax[:2]:
+                a.legend(fontsize=7, loc="lower right")
         fig.tight_layout()
         p = out / "rheology.png"
         fig.savefig(p, dpi=130)

@@ -71,13 +71,15 @@ class Finished(Exception):
     """Not a failure: the run may end early (e.g. every capsule steady and checks.stop_when_steady)."""
 
 
-def deformation_limit(limit: float = 0.95):
-    """A frame check: stop once D_xy exceeds `limit` (an elongation no grid of this size follows)."""
+def deformation_limit(limit: float = 0.95, key: str | None = None):
+    """A frame check: stop once D_xy exceeds `limit` (an elongation no grid of this size follows); `key`
+    names the scene key that set it, for the reason."""
+    name = f"checks.max_deformation = {limit:g}" if key else f"{limit:g}"
 
     def check(sim, d):
         if float(np.max(d["D_xy"])) > limit:
-            raise StopRun(f"D_xy {float(np.max(d['D_xy'])):.3f} above {limit:g}: the grid no longer resolves the shape",
-                          "use a finer capsule.grid")
+            raise StopRun(f"D_xy {float(np.max(d['D_xy'])):.3f} above {name}: the grid no longer resolves the shape",
+                          "use a finer capsule.grid" + (f", or raise {key} (1 turns the limit off)" if key else ""))
 
     return check
 
@@ -112,7 +114,7 @@ class Simulation:
         self.checks = [] if checks is None else list(checks)
         self.frame_callbacks, self.frame_checks = list(frame_callbacks), list(frame_checks)
         if self.scene.checks.max_deformation < 1.0:  # the scene's own elongation limit
-            self.frame_checks.append(deformation_limit(self.scene.checks.max_deformation))
+            self.frame_checks.append(deformation_limit(self.scene.checks.max_deformation, "checks.max_deformation"))
         self.analyses = an.analyses_for(self)
         self.monitor = health.HealthMonitor(model) if checks is None else None
         self.compression = health.Compression(self) if hasattr(self.velocity.forces, "energy") else None

@@ -48,6 +48,7 @@ import functools
 import hashlib
 import itertools
 import json
+import logging
 import math
 import os
 import re
@@ -61,6 +62,8 @@ import numpy as np
 
 from . import threads
 from .errors import SceneError
+
+log = logging.getLogger(__name__)
 
 OUTPUTS = {
     "D_inf": "Taylor deformation D_xy averaged over the last `window` of kt (mean over capsules)",
@@ -468,12 +471,15 @@ def dask_available() -> bool:
 
 
 def run_sweep(sw: Sweep, out, scheduler: str | None = None, workers: int | None = None, device: str = "cpu",
-              client=None, progress: bool = True, echo=print) -> list:
+              client=None, progress: bool = True, echo=None) -> list:
     """Run every point of sw under out/ (see the module's docstring); returns the rows in point order and
-    writes out/summary.csv, out/summary.json, out/sweep.json (and out/plot.png with a [plot])."""
+    writes out/summary.csv, out/summary.json, out/sweep.json (and out/plot.png with a [plot]).
+    echo(message) takes the progress lines (default: the `warpcapsule.sweep` logger at INFO); a point
+    that fails is also a WARNING there."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise SceneError(f"-o {str(out)!r}: exists and is not a folder")
+    echo = echo or log.info
     if device not in ("cpu", "cuda"):
         raise SceneError(f"--device {device!r}: allowed values are cpu, cuda (a sweep places its points on the cards)")
     if workers is not None and workers < 0:
@@ -545,6 +551,9 @@ def run_sweep(sw: Sweep, out, scheduler: str | None = None, workers: int | None 
     if sw.plot:
         plot(sw, rows, out)
     n_ok = sum(r.get("status") == "completed" for r in rows)
+    for r in rows:
+        if r.get("status") == "failed":
+            log.warning("sweep %s: point %d (%s) failed: %s", sw.name, r["point"], r["id"], r.get("reason", ""))
     echo(f"sweep {sw.name}: {n_ok}/{len(rows)} completed, "
          f"{sum(r['action'] == 'ran' for r in rows)} ran, {sum(r['action'] == 'resumed' for r in rows)} resumed, "
          f"{sum(r['action'] == 'skipped' for r in rows)} skipped in {time.perf_counter() - t0:.1f} s; "

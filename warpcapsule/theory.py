@@ -170,3 +170,101 @@ def mode_relaxation_times(l: int, law: str = "seed", C: float = 1.0, bending: fl
     """The two relaxation times of the degree-l shape modes (slow first), units mu a / (E h); lambda = 1."""
     ev = np.linalg.eigvals(mode_mobility(l) @ mode_stiffness(l, law, C, bending, spontaneous_curvature))
     return tuple(sorted((-1.0 / ev.real).tolist(), reverse=True))
+
+
+# --- O(G): the inclination, the normal stress differences and the stresslet by kinematics (issue 19) ------
+#
+# Derivation (unit sphere, k = 1, mu = 1; E = (e_x e_y + e_y e_x)/2, Omega = (e_x e_y - e_y e_x)/2, so that
+# u_inf = (E + Omega) x). Write the first-order displacement of eq. (4.1) for any symmetric traceless
+# tensor B as xi = 2 B_K . x' + 2 (x' . B_I . x') x' (BB&R's fields: B_K = K E, B_I = I E); in the
+# normal/tangential basis xi = zeta Y n + psi grad_s Y with Y = n . B . n, zeta = 2 J = 2 (K + I), psi = K.
+#
+# 1. The vorticity's co-rotation. The material point is X = x' + xi(x', t) with dx'/dt = Omega x', so
+#    d xi/dt|_x' = E x' + M xi + [Omega xi - (Omega x' . grad) xi] + (terms even in E),
+#    M the linear relaxation (the 2 x 2 matrix A of eq. 4.4). The bracket is exact kinematics, linear in
+#    xi, and BB&R drop it (it is O(G) beside M xi): for both fields it replaces B by [Omega, B]. With
+#    F = (e_x e_x - e_y e_y)/2 (E turned by -45 degrees), [Omega, E] = F and [Omega, F] = -E, so the
+#    amplitudes y = (zeta, psi) along E and y' along F obey
+#        dy/dt = A y + r b,    dy'/dt = A y' + r y            (r = k(t)/k)
+#    (the -r y' that the bracket also adds to dy/dt is O(G^2) beside A y, smaller than the dropped terms
+#    even in E, and left out: y is BB&R's). No term even in E reaches y' (the only part of the shape not
+#    symmetric about the pi/4 line). On the xy-trace r = 1 + J sin 2 phi + J' cos 2 phi, so theta = pi/4 - atan2(J', J) / 2:
+#    theta - pi/4 = -6.0625 G at steady state for every law here (their linear moduli agree).
+# 2. The stresslet from the surface velocity. The particle stresslet is the far-field stresslet of the
+#    exterior disturbance flow (Batchelor 1970: true for any viscosity ratio), fixed by the disturbance
+#    velocity v on the surface. By the reciprocal theorem with the flow past a fixed rigid sphere in a
+#    strain B (surface traction 5 B . n), for v given on the unit sphere
+#        Sigma : B = -5 int v . B . n dS,   so   Sigma = -5 int sym(v n) dS,
+#    which gives the rigid sphere's (20 pi / 3) E for v = -E x. The deformed surface moves the data
+#    onto the sphere (domain perturbation, X = n (1 + h), h = xi . n):
+#        v|_{r=1} = -E n + d xi/dt|_x' + (Omega x' . grad) xi - Omega xi - h d(u_s)/dr,
+#    u_s the fixed sphere's flow in the strain E, d(u_s)/dr = 5 (E n - (n.E.n) n) at r = 1. With
+#    int Y n n dS = (8 pi/15) B and int grad_s Y n dS = (8 pi/5) B a field a Y n + b grad_s Y gives
+#    Sigma = -(8 pi / 3)(a + 3 b) B, so (Sigma^S_xy = 10 pi / 3):
+#        Sigma_xy / Sigma^S = r - 0.4 (dzeta/dt + 3 dpsi/dt)          (order 1: -(4/5)(L/2 + M/5) of
+#                                                                       stresslet_theory at lambda = 1),
+#        N1 / Sigma^S = 0.8 (1, 3) . (r y - dy'/dt) = -0.8 (1, 3) . A y'   (order G, transient too),
+#        N2 / Sigma^S = -N1 / 2 + (6/7) J  at steady state               (the h term: (20 pi / 7) J E.E).
+#    Steady (lambda = 1, every law here): N1 = 19.0 G Sigma^S, N2 = -(29/7) G Sigma^S = -4.143 G Sigma^S.
+#    The terms not written are even in E (nonlinear strains, the geometry of the load) and reach neither
+#    theta nor N1 at O(G); at steady state they reach no stresslet term at O(G) at all, because the
+#    second-order displacement does not move in the lab frame. So N1, N2 and theta - pi/4 at O(G) depend
+#    on the membrane law only through its linear moduli (the seed's quoted 14.86 G for N1 is 0.78 of
+#    this); in a transient, N2 at O(G) would need the second-order displacement's rate, which depends
+#    on the nonlinear law, so only its steady value is given. tests/test_theory_rheology.py checks the
+#    integrals by quadrature, the order-1 stresslet against stresslet_theory, and all three against runs.
+
+
+def _l2_system(G: float, law: str = "seed", C: float = 1.0, lam: float = 1.0, prestress: float = 0.0,
+               bending: float = 0.0, spontaneous_curvature="rest"):
+    """The l = 2 shape system in (zeta, psi), time 1/k: dy/dt = A y + b r. Without bending, eq. (4.4) (any
+    lambda, prestress); with bending, mobility x stiffness (lambda = 1, no prestress: what the mode theory
+    above covers)."""
+    T = np.array([[2.0, 2.0], [1.0, 0.0]])  # (zeta, psi) = T (K, I)
+    if bending:
+        if lam != 1.0 or prestress:
+            raise ValueError("the l = 2 theory with bending covers lambda = 1 without prestress")
+        A = mode_mobility(2) @ mode_stiffness(2, law, C, bending, spontaneous_curvature) / G
+        return A, np.array([1.0, 0.5])
+    A, b = _coefficients(G, law, C, lam, prestress)
+    return T @ A @ np.linalg.inv(T), T @ b
+
+
+def rotation_theory(t, G: float, law: str = "seed", C: float = 1.0, lam: float = 1.0, rate=None,
+                    prestress: float = 0.0, bending: float = 0.0, spontaneous_curvature="rest") -> dict:
+    """The linear theory with the vorticity's co-rotation (derivation above) at times t (units 1/k): a dict of
+    arrays D (the trace's D_xy, (J^2 + J'^2)^(1/2)), theta (radians; pi/4 at t = 0), Sxy (Sigma_xy /
+    Sigma^S, order 1) and N1 (N1 / Sigma^S, order G), and the amplitudes J, Jp."""
+    t = np.asarray(t, dtype=np.float64)
+    A, b = _l2_system(G, law, C, lam, prestress, bending, spontaneous_curvature)
+    rate = (lambda s: 1.0) if rate is None else rate
+
+    def rhs(s, w):
+        y, yp = w[:2], w[2:]
+        r = rate(s)
+        return np.concatenate([A @ y + r * b, A @ yp + r * y])
+
+    tmax = float(t.max()) if t.size else 0.0
+    sol = solve_ivp(rhs, (0.0, tmax), np.zeros(4), t_eval=np.sort(t), rtol=1e-11, atol=1e-14, method="LSODA")
+    w = np.empty((4, t.size))
+    w[:, np.argsort(t)] = sol.y
+    y, yp = w[:2], w[2:]
+    r = np.array([rate(float(s)) for s in t])
+    dy = A @ y + r * b[:, None]
+    c = np.array([1.0, 3.0])
+    J, Jp = 0.5 * y[0], 0.5 * yp[0]
+    return {"J": J, "Jp": Jp, "D": np.hypot(J, Jp), "theta": 0.25 * np.pi - 0.5 * np.arctan2(Jp, J),
+            "Sxy": r - 0.4 * (c @ dy), "N1": -0.8 * (c @ (A @ yp))}
+
+
+def steady_rheology(G: float, law: str = "seed", C: float = 1.0, lam: float = 1.0, prestress: float = 0.0,
+                    bending: float = 0.0, spontaneous_curvature="rest") -> dict:
+    """Steady shear to O(G) (derivation above): D_xy (first order), theta - pi/4 (radians), Sigma_xy /
+    Sigma^S (1 at this order), N1 / Sigma^S and N2 / Sigma^S."""
+    A, b = _l2_system(G, law, C, lam, prestress, bending, spontaneous_curvature)
+    y = -np.linalg.solve(A, b)
+    yp = -np.linalg.solve(A, y)
+    J = 0.5 * y[0]
+    N1 = 0.8 * (y[0] + 3.0 * y[1])
+    return {"D": float(J), "dtheta": float(-0.5 * yp[0] / y[0]), "Sxy": 1.0, "N1": float(N1),
+            "N2": float(-0.5 * N1 + 6.0 / 7.0 * J)}
