@@ -37,8 +37,8 @@ def build(scalar):
     stokeslet = C.stokeslet
 
     @wp.func
-    def point_triangle_distance(p: vec3, a: vec3, b: vec3, c: vec3):
-        """|p - q| for q the point of triangle abc nearest p (Voronoi regions of the vertices, edges, face)."""
+    def closest_point(p: vec3, a: vec3, b: vec3, c: vec3):
+        """The point q of triangle abc nearest p (Voronoi regions of the vertices, edges, face)."""
         ab = b - a
         ac = c - a
         ap = p - a
@@ -75,7 +75,12 @@ def build(scalar):
         if not done:
             den = one / (va + vb + vc)
             q = a + ab * (vb * den) + ac * (vc * den)
-        return wp.length(p - q)
+        return q
+
+    @wp.func
+    def point_triangle_distance(p: vec3, a: vec3, b: vec3, c: vec3):
+        """|p - q| for q the point of triangle abc nearest p."""
+        return wp.length(p - closest_point(p, a, b, c))
 
     @wp.func
     def sub_rule(p: vec3, x0: vec3, x1: vec3, x2: vec3, f0: vec3, f1: vec3, f2: vec3, w: scalar, n: int):
@@ -172,7 +177,8 @@ def build(scalar):
         i = wp.tid()
         d[i] = point_triangle_distance(p[i], a[i], b[i], c[i])
 
-    return SimpleNamespace(cross_near=cross_near, distances=distances)
+    return SimpleNamespace(cross_near=cross_near, distances=distances, point_triangle_distance=point_triangle_distance,
+                           closest_point=closest_point)
 
 
 def launch_cross_near(k, x, node_capsule, meshes, cap_tri_start, radius, tris, tri_weight, corner, tri_q, max_level,

@@ -14,6 +14,22 @@ whose integrand is bounded on a smooth surface ((u(y) - u(x)) = O(r), T . n = O(
 over the nodes (lumped areas A_j, area-weighted normals n_j), the target's own node left out:
 
   dl_subtracted:  D[w](x_i) = sum_{j != i} A_j (-6) ((w_j - w_i) . r)(r . n_j) r / r^5,  r = x_j - x_i
+
+With several capsules the integral runs over every surface: the principal value on the target's own,
+a regular integral over the others, where int T . n dS = 0 (the target lies outside them), so the
+same subtraction of w_i is exact there too. It is kept over the other capsules as well: across a
+narrow gap the velocity is nearly continuous, w_j - w_i is small where T . n is large, and the node
+rule's near-singular error falls with it (tests/test_double_layer.py measures both forms against a
+fine quadrature over gaps 1 to 0.1). So one sum over all nodes serves one capsule and several.
+
+Near field between capsules (dl_cross_near, the double-layer analogue of kernels/cross_near.py): for a
+target i and a triangle t of another capsule within one of its element sizes (BVH query, exact
+point-triangle distance d, longest edge h), t's share of the node rule,
+  sum_{v in t} (S_t / 3) (-6) ((w_v - w_i) . r_v)(r_v . n_v) r_v / |r_v|^5     (S_t its weighted area,
+                                                                              n_v the node normals),
+which is exactly what the node sum above gave t (A_j = sum over j's triangles of S_t / 3), is replaced by
+the edge-midpoint rule on 4^L sub-triangles (L = ceil(log2(h / d)), at most max_level) of
+(w(y) - w_i) . T(y - x_i) . n_t with w linear on t and n_t its flat normal.
   node_geometry:  A_i = sum of a third of its triangles' areas (quadrature weights), n_i their
                   area-weighted normal (a gather over the node's triangles: deterministic)
 
@@ -28,6 +44,7 @@ from types import SimpleNamespace
 import warp as wp
 
 from . import common
+from . import cross_near as _cross
 
 
 @functools.cache
@@ -54,23 +71,169 @@ def build(scalar):
         normal[i] = wp.normalize(acc)
 
     @wp.kernel(module="unique")
-    def dl_subtracted(x: wp.array(dtype=vec3), area: wp.array(dtype=scalar), normal: wp.array(dtype=vec3),
-                      node_capsule: wp.array(dtype=int), w: wp.array(dtype=vec3), out: wp.array(dtype=vec3)):
-        """out[i] = sum over the nodes j != i of i's own capsule of A_j (w_j - w_i) . T(x_j - x_i) . n_j."""
+    def dl_subtracted(xt: wp.array(dtype=vec3), wt: wp.array(dtype=vec3), x: wp.array(dtype=vec3),
+                      area: wp.array(dtype=scalar), normal: wp.array(dtype=vec3), w: wp.array(dtype=vec3),
+                      out: wp.array(dtype=vec3)):
+        """out[i] = sum over the source nodes j (every capsule) of A_j (w_j - wt_i) . T(x_j - xt_i) . n_j, the
+        target's own node (r = 0) left out. Targets (xt, wt, out) are a contiguous block of the nodes, so a
+        launch can be split over CPU threads (common.launch_split) with the same bits."""
         i = wp.tid()
-        xi = x[i]
-        wi = w[i]
-        c = node_capsule[i]
+        xi = xt[i]
+        wi = wt[i]
         acc = vec3(zero, zero, zero)
         for j in range(x.shape[0]):
-            if j != i and node_capsule[j] == c:
-                r = x[j] - xi
-                r2 = wp.dot(r, r)
+            r = x[j] - xi
+            r2 = wp.dot(r, r)
+            if r2 > zero:
                 r5 = r2 * r2 * wp.sqrt(r2)
                 acc += r * (-six * area[j] * wp.dot(w[j] - wi, r) * wp.dot(r, normal[j]) / r5)
         out[i] = acc
 
-    return SimpleNamespace(node_geometry=node_geometry, dl_subtracted=dl_subtracted)
+    closest = _cross.build(scalar).closest_point
+    one = scalar(1.0)
+
+    mat33 = T.mat33
+
+    @wp.func
+    def dl_kernel(p: vec3, y: vec3, n: vec3, weight: scalar):
+        """K with K . (w(y) - w_p) the double layer's integrand times weight: -6 weight (r . n) r r^T / r^5."""
+        r = y - p
+        r2 = wp.dot(r, r)
+        return wp.outer(r, r) * (-six * weight * wp.dot(r, n) / (r2 * r2 * wp.sqrt(r2)))
+
+    alpha = scalar(0.75)
+
+    @wp.func
+    def phong(s0: scalar, s1: scalar, s2: scalar, x0: vec3, x1: vec3, x2: vec3, n0: vec3, n1: vec3, n2: vec3):
+        """Phong tessellation (Boubekeur & Alexa 2008, alpha = 3/4): the point of barycentrics s on the curved
+        patch through the vertices with the node normals n (the flat point blended with its projections on
+        the vertices' tangent planes)."""
+        p = x0 * s0 + x1 * s1 + x2 * s2
+        q = (p - n0 * wp.dot(p - x0, n0)) * s0 + (p - n1 * wp.dot(p - x1, n1)) * s1 + (p - n2 * wp.dot(p - x2, n2)) * s2
+        return p * (one - alpha) + q * alpha
+
+    @wp.func
+    def dl_sub_rule(p: vec3, wi: vec3, x0: vec3, x1: vec3, x2: vec3, n0: vec3, n1: vec3, n2: vec3, w0: vec3, w1: vec3,
+                    w2: vec3, tw: scalar, n: int):
+        """(w(y) - wi) . T(y - p) . n(y) over the curved patch (phong) as n^2 flat sub-triangles with their
+        corners on it, each by the edge-midpoint rule (w linear in the barycentrics; weight tw); and the same
+        rule's integral of the kernel itself (the matrix K summed)."""
+        acc = vec3(zero, zero, zero)
+        kern = mat33()
+        inv = one / scalar(n)
+        for i in range(n):
+            for j in range(n - i):
+                for up in range(2):
+                    if up == 0 or j < n - i - 1:
+                        a1 = scalar(i) * inv
+                        a2 = scalar(j) * inv
+                        b1 = scalar(i + 1) * inv
+                        b2 = scalar(j) * inv
+                        c1 = scalar(i) * inv
+                        c2 = scalar(j + 1) * inv
+                        if up == 1:
+                            a1 = scalar(i + 1) * inv
+                            a2 = scalar(j + 1) * inv
+                        pa = phong(one - a1 - a2, a1, a2, x0, x1, x2, n0, n1, n2)
+                        pb = phong(one - b1 - b2, b1, b2, x0, x1, x2, n0, n1, n2)
+                        pc = phong(one - c1 - c2, c1, c2, x0, x1, x2, n0, n1, n2)
+                        c = wp.cross(pb - pa, pc - pa)
+                        if up == 1:  # these corners run the other way round
+                            c = -c
+                        S = half * tw * wp.length(c)
+                        ns = wp.normalize(c)
+                        for e in range(3):
+                            u1 = half * (a1 + b1)
+                            u2 = half * (a2 + b2)
+                            y = (pa + pb) * half
+                            if e == 1:
+                                u1 = half * (b1 + c1)
+                                u2 = half * (b2 + c2)
+                                y = (pb + pc) * half
+                            elif e == 2:
+                                u1 = half * (c1 + a1)
+                                u2 = half * (c2 + a2)
+                                y = (pc + pa) * half
+                            K = dl_kernel(p, y, ns, S * third)
+                            acc += K * (w0 * (one - u1 - u2) + w1 * u1 + w2 * u2 - wi)
+                            kern += K
+        return acc, kern
+
+    @wp.kernel(module="unique")
+    def dl_cross_near(x: wp.array(dtype=vec3), node_capsule: wp.array(dtype=int), meshes: wp.array(dtype=wp.uint64),
+                      cap_tri_start: wp.array(dtype=int), cap_node_start: wp.array(dtype=int),
+                      radius: wp.array(dtype=wp.float32), tris: wp.array2d(dtype=int), tri_weight: wp.array(dtype=scalar),
+                      area: wp.array(dtype=scalar), normal: wp.array(dtype=vec3), w: wp.array(dtype=vec3), max_level: int,
+                      reach: scalar, resolve: scalar, out: wp.array(dtype=vec3), count: wp.array(dtype=int)):
+        """out[i] += for each other capsule b with triangles near x_i: (refined - node rule) over those triangles,
+        and the subtraction moved from w_i to w at b's node nearest x_i (module docstring)."""
+        i = wp.tid()
+        a = node_capsule[i]
+        p = x[i]
+        wi = w[i]
+        pf = wp.vec3f(wp.float32(p[0]), wp.float32(p[1]), wp.float32(p[2]))
+        acc = vec3(zero, zero, zero)
+        n_near = int(0)
+        for b in range(meshes.shape[0]):
+            if b == a:
+                continue
+            r = radius[b]
+            q = wp.mesh_query_aabb(meshes[b], pf - wp.vec3f(r, r, r), pf + wp.vec3f(r, r, r))
+            face = int(0)
+            here = int(0)
+            kern = mat33()  # the hybrid rule's int over b of the kernel: its near triangles' change here
+            best = scalar(1.0e30)
+            w_hat = wi
+            while wp.mesh_query_aabb_next(q, face):
+                t = cap_tri_start[b] + face
+                i0 = tris[t, 0]
+                i1 = tris[t, 1]
+                i2 = tris[t, 2]
+                x0 = x[i0]
+                x1 = x[i1]
+                x2 = x[i2]
+                h = wp.max(wp.length(x1 - x0), wp.max(wp.length(x2 - x1), wp.length(x0 - x2)))
+                qt = closest(p, x0, x1, x2)
+                d = wp.length(p - qt)
+                if d < best:  # the nearest point of b so far, and the density there (w linear on t)
+                    best = d
+                    e0 = x1 - x0
+                    e1 = x2 - x0
+                    g = qt - x0
+                    d00 = wp.dot(e0, e0)
+                    d01 = wp.dot(e0, e1)
+                    d11 = wp.dot(e1, e1)
+                    den = d00 * d11 - d01 * d01
+                    s1 = (d11 * wp.dot(g, e0) - d01 * wp.dot(g, e1)) / den
+                    s2 = (d00 * wp.dot(g, e1) - d01 * wp.dot(g, e0)) / den
+                    w_hat = w[i0] * (one - s1 - s2) + w[i1] * s1 + w[i2] * s2
+                if d < reach * h:
+                    n = int(2)
+                    L = int(1)
+                    while L < max_level and scalar(n) * d < resolve * h:
+                        L = L + 1
+                        n = n * 2
+                    S3 = half * tri_weight[t] * wp.length(wp.cross(x1 - x0, x2 - x0)) * third
+                    K0 = dl_kernel(p, x0, normal[i0], S3)
+                    K1 = dl_kernel(p, x1, normal[i1], S3)
+                    K2 = dl_kernel(p, x2, normal[i2], S3)
+                    fine, kfine = dl_sub_rule(p, wi, x0, x1, x2, normal[i0], normal[i1], normal[i2], w[i0], w[i1], w[i2],
+                                              tri_weight[t], n)
+                    acc += fine - (K0 * (w[i0] - wi) + K1 * (w[i1] - wi) + K2 * (w[i2] - wi))
+                    kern += kfine - (K0 + K1 + K2)
+                    here += 1
+            if here > 0:
+                # int_b T . n dS = 0 (x_i outside b), so w_i may be replaced by any constant: the density at the
+                # point of b nearest x_i, where the kernel peaks, leaves (w - w_hat) small there (a translation of
+                # b is then exact however w jumps across the gap)
+                for j in range(cap_node_start[b], cap_node_start[b + 1]):
+                    kern += dl_kernel(p, x[j], normal[j], area[j])
+                acc += kern * (wi - w_hat)
+                n_near += here
+        out[i] = out[i] + acc
+        count[i] = n_near
+
+    return SimpleNamespace(node_geometry=node_geometry, dl_subtracted=dl_subtracted, dl_cross_near=dl_cross_near)
 
 
 def launch_node_geometry(k, x, tris, tri_weight, node_tri_start, node_tri, area, normal):
@@ -78,5 +241,17 @@ def launch_node_geometry(k, x, tris, tri_weight, node_tri_start, node_tri, area,
               outputs=[area, normal])
 
 
-def launch_dl_subtracted(k, x, area, normal, node_capsule, w, out):
-    wp.launch(k.dl_subtracted, dim=x.shape[0], device=x.device, inputs=[x, area, normal, node_capsule, w], outputs=[out])
+def launch_dl_subtracted(k, x, area, normal, w, out, pool=None):
+    """D[w] at every node; pool: numerics.threads' pool (the targets split over CPU threads) or None."""
+    common.launch_split(k.dl_subtracted, x.shape[0], [x, w, x, area, normal, w], [out], {0, 1, 6}, pool, x.device)
+
+
+def launch_dl_cross_near(k, x, node_capsule, meshes, cap_tri_start, cap_node_start, radius, tris, tri_weight, area, normal,
+                         w, max_level, reach, resolve, out, count):
+    """out += the refined-minus-node-rule double layer of other capsules' near triangles (BVH meshes refitted to
+    x): a triangle within reach * h of the node, on 4^L sub-triangles with 2^L d >= resolve * h, L <= max_level."""
+    sc = out.dtype._wp_scalar_type_
+    wp.launch(k.dl_cross_near, dim=x.shape[0], device=x.device,
+              inputs=[x, node_capsule, meshes, cap_tri_start, cap_node_start, radius, tris, tri_weight, area, normal, w,
+                      max_level, sc(reach), sc(resolve)],
+              outputs=[out, count])

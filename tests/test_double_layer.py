@@ -109,14 +109,16 @@ def test_continuity_at_lambda_one():
 def test_lambda_scene_checks():
     with pytest.raises(SceneError, match="flow.viscosity_ratio"):
         sc.from_dict({"flow": {"viscosity_ratio": 0.0}})
-    with pytest.raises(SceneError, match="2 capsules"):
-        sc.from_dict({"capsule": [{"center": [0, 0, 0]}, {"center": [3, 0, 0]}], "flow": {"viscosity_ratio": 2.0}})
+    two = sc.from_dict({"capsule": [{"center": [0, 0, 0]}, {"center": [3, 0, 0]}], "flow": {"viscosity_ratio": 2.0}})
+    assert len(two.capsules) == 2  # several capsules: the double layer runs over every surface
     with pytest.raises(SceneError, match="periodic"):
         sc.from_dict({"domain": {"type": "periodic"}, "flow": {"viscosity_ratio": 2.0}})
     with pytest.raises(SceneError, match="membrane.forces = 'seed'"):
         sc.from_dict({"membrane": {"forces": "seed"}, "flow": {"viscosity_ratio": 2.0}})
-    with pytest.raises(SceneError, match="bending"):
+    with pytest.raises(SceneError, match='bending_step = "stabilized"'):
         sc.from_dict({"membrane": {"bending": 0.01}, "flow": {"viscosity_ratio": 2.0}})
+    sc.from_dict({"membrane": {"bending": 0.01}, "flow": {"viscosity_ratio": 2.0},
+                  "numerics": {"bending_step": "explicit"}})  # explicit bending steps at lambda != 1
     one = model(2, 1.0).velocity()
     assert one.name == "explicit" and not any("dl_" in p for p in one.pass_names)  # lambda = 1: no double layer
     assert "dl_subtracted (GMRES)" in model(2, 3.0).velocity().pass_names
@@ -170,3 +172,154 @@ def test_fp32_solve_converges_and_is_close_to_fp64():
         u[prec] = out.numpy().astype(np.float64)
         assert v.residual <= v.tol
     np.testing.assert_allclose(u["fp32"], u["fp64"], atol=1e-5 * np.abs(u["fp64"]).max())
+
+
+# --- several capsules (issue 18, part 6) -------------------------------------------------------------------
+
+
+def pair_model(s, gap, lam=2.0, **extra):
+    d = {"capsule": [{"mesh": "geodesic", "subdivisions": s, "center": [0.0, 0.0, 0.0]},
+                     {"mesh": "geodesic", "subdivisions": s, "center": [2.0 + gap, 0.0, 0.0]}],
+         "membrane": {"law": "neo-hookean", "G": 0.1}, "flow": {"viscosity_ratio": lam}}
+    for k, v in extra.items():
+        d.setdefault(k, {}).update(v)
+    return Model.from_scene(sc.from_dict(d))
+
+
+def exterior_double_layer(c, E, xt, n_th=240, n_ph=480):
+    """int over the unit sphere about c of w . T(y - x) . n dS, w = E . (y - c), at targets xt outside it:
+    a Gauss-Legendre x uniform product rule (spectral for a smooth integrand) with its pole turned
+    towards each target, where the integrand peaks."""
+    from numpy.polynomial.legendre import leggauss
+
+    xg, wg = leggauss(n_th)
+    ph = 2 * np.pi * np.arange(n_ph) / n_ph
+    st = np.sqrt(1 - xg ** 2)
+    out = np.zeros_like(xt)
+    for k, x in enumerate(xt):
+        e3 = (x - c) / np.linalg.norm(x - c)
+        e1 = np.cross(e3, [0.0, 0.0, 1.0] if abs(e3[2]) < 0.9 else [1.0, 0.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(e3, e1)
+        n = (st[:, None, None] * (np.cos(ph)[None, :, None] * e1 + np.sin(ph)[None, :, None] * e2)
+             + xg[:, None, None] * e3).reshape(-1, 3)
+        wq = np.repeat(wg, n_ph) * (2 * np.pi / n_ph)
+        r = c + n - x
+        r2 = np.einsum("pi,pi->p", r, r)
+        f = -6 * np.einsum("pi,pi->p", n @ E.T, r) * np.einsum("pi,pi->p", r, n) / r2 ** 2.5
+        out[k] = (wq * f) @ r
+    return out
+
+
+def other_capsule_errors(s, gap, cross_near=True):
+    """Capsule 0's nodes nearest capsule 1 (12 of them), two unit spheres `gap` apart: the error of the other
+    capsule's part of D for a global linear field E . x against a fine quadrature (the own part taken from a
+    one-capsule model, so its O(h^2) error drops out), and D for w a translation of capsule 0 and a rotation
+    of capsule 1 (exactly 0: rigid motions of each), both relative to the largest value of their density."""
+    E = np.array([[0.2, 0.5, 0.0], [0.5, -0.3, 0.1], [0.0, 0.1, 0.1]])
+    m = pair_model(s, gap, numerics={"cross_near": cross_near})
+    v = m.velocity()
+    x = m.vectors(m.X)
+    v.geometry(x)
+    X, cap = m.X, m.mesh.node_capsule
+    c1 = np.array([2.0 + gap, 0.0, 0.0])
+    one = model(s).velocity()
+    one.geometry(one.model.vectors(one.model.X))
+    near = np.argsort(np.linalg.norm(X[cap == 0] - c1, axis=1))[:12]
+    other = v.double_layer(x, X @ E.T)[cap == 0][near] - one.double_layer(one.model.vectors(one.model.X),
+                                                                            one.model.X @ E.T)[near]
+    ref = exterior_double_layer(c1, E, X[cap == 0][near])
+    scale = np.abs(16 * math.pi / 5 * (X[cap == 0][near] @ E.T) + ref).max()
+    w = np.where((cap == 0)[:, None], np.array([0.3, -0.2, 0.5]), np.cross([0.0, 0.0, 1.0], X - c1))
+    rigid = np.abs(v.double_layer(x, w)).max() / np.abs(w).max()
+    return np.abs(other - ref).max() / scale, rigid
+
+
+def test_double_layer_between_two_capsules_against_quadrature():
+    """Two unit spheres (geodesic s = 2, 3; s = 4 measured with scripts like this test), gaps 1, 0.3, 0.1. The
+    node rule alone (numerics.cross_near = false) against the near rule between capsules (dl_cross_near:
+    curved sub-triangles within 3 element sizes, the subtraction at the nearest point of the other capsule):
+
+    | gap | linear field, s = 2 / 3 / 4: node rule -> near rule | piecewise rigid (exact 0) |
+    | 1 | 2.9e-3 / 7.8e-4 / 1.7e-4 (no triangle that near at s >= 3) | 3.2e-3 / 7.2e-4 / 1.7e-4 |
+    | 0.3 | 4.0e-2 -> 1.2e-2 / 6.1e-3 -> 2.0e-3 / 1.6e-3 | 0.43 -> 2.3e-2 / 3.7e-2 -> 1.6e-2 / 9.4e-3 |
+    | 0.1 | 0.29 -> 4.1e-2 / 5.6e-2 -> 8.3e-3 / 8.7e-3 -> 1.3e-3 | 20 -> 6.0e-2 / 1.6 -> 1.8e-2 / 0.10 -> 2.3e-2 |
+    """
+    for gap, lin_max, rig_max in ((1.0, 1e-3, 1e-3), (0.3, 2.5e-3, 2e-2), (0.1, 1.2e-2, 2.5e-2)):
+        lin, rig = other_capsule_errors(3, gap)
+        assert lin < lin_max and rig < rig_max, (gap, lin, rig)
+    coarse = other_capsule_errors(2, 0.1)
+    assert coarse[0] / other_capsule_errors(3, 0.1)[0] > 3  # converging with the mesh
+    node_rule = other_capsule_errors(3, 0.1, cross_near=False)
+    assert node_rule[0] > 5 * other_capsule_errors(3, 0.1)[0] and node_rule[1] > 1.0  # what the near rule is for
+
+
+def pair_run(lam, t_end=0.1, centers=((-1.2, 0.3, 0.0), (1.2, -0.3, 0.0)), s=2):
+    d = {"capsule": [{"mesh": "geodesic", "subdivisions": s, "center": list(c)} for c in centers],
+         "membrane": {"law": "neo-hookean", "G": 0.1}, "flow": {"viscosity_ratio": lam},
+         "time": {"dt": 0.01, "integrator": "rk2", "t_end": t_end}, "output": {"every": 1}}
+    sim = simulation.Simulation(Model.from_scene(sc.from_dict(d)))
+    assert sim.run().status == "completed"
+    cen = np.asarray(sim.last_frame["centroid"])
+    return np.array([sim.series("D_xy", c)[-1] for c in range(len(centers))]), cen, sim
+
+
+def test_a_pair_at_lambda_near_one_joins_the_explicit_pair():
+    """Two capsules 0.47 a apart (geodesic s = 2, inside the near rules' reach): lambda = 1 -+ 1e-3 through
+    the GMRES path (double layer over both surfaces, both near rules) against the explicit lambda = 1 pair:
+    D_xy and the centroids differ by -+ 1e-3 dX/dlambda, antisymmetric (measured: within 1 %), with
+    dD/dlambda near the single capsule's -5 t / 25 (as in test_continuity_at_lambda_one). A coupling
+    missing at lambda != 1 (the single layer's near field in b, the double layer between capsules) would
+    show as a jump of O(1) times its size instead."""
+    D1, c1, s1 = pair_run(1.0)
+    assert s1.velocity.name == "explicit"
+    Dm, cm, sm = pair_run(0.999)
+    Dp, cp, _ = pair_run(1.001)
+    assert sm.velocity.name == "gmres" and sm.velocity.near_count.numpy().max() > 0  # the near rule ran
+    np.testing.assert_allclose(Dp - D1, -(Dm - D1), rtol=0.03)
+    np.testing.assert_allclose(cp - c1, -(cm - c1), rtol=0.05, atol=1e-9)
+    np.testing.assert_allclose((Dp - D1) / 1e-3, -5 * 0.1 / 25, rtol=0.2)
+
+
+def test_a_pair_at_lambda_three_keeps_its_point_symmetry_and_far_pairs_are_single_capsules():
+    """The point reflection x -> -x maps the pair (and the shear, and the icosahedral mesh, node set onto
+    node set) to itself, so at lambda = 3 capsule 1's nodes are capsule 0's reflected (to the GMRES
+    tolerance; D_xy from the traces differs by 4e-4 relatively, at lambda = 1 too: the trace's sampling is
+    not reflection-invariant); a pair 20 a apart moves as one capsule alone (the other's disturbance there
+    is O((a / r)^2) of the shear)."""
+    from scipy.spatial import cKDTree
+
+    D, cen, sim = pair_run(3.0)
+    assert sim.velocity.name == "gmres"
+    x, cap = sim.state.x.numpy(), sim.model.mesh.node_capsule
+    dist, _ = cKDTree(x[cap == 0]).query(-x[cap == 1])
+    assert dist.max() < 1e-8, dist.max()
+    np.testing.assert_allclose(cen[0], -cen[1], atol=1e-8)
+    # far apart: the xy moment of each capsule's nodes about its centroid (D_xy from a geodesic s = 2 trace
+    # moves by up to 6 % with the mesh's orientation at this D, so the nodes themselves are compared)
+    _, cf, far = pair_run(3.0, centers=((-10.0, 0.0, 0.0), (10.0, 0.0, 0.0)))
+    _, c1, one = pair_run(3.0, centers=((0.0, 0.0, 0.0),))
+
+    def moment(y, c):
+        return float(np.mean((y[:, 0] - c[0]) * (y[:, 1] - c[1])))
+
+    xf, capf = far.state.x.numpy(), far.model.mesh.node_capsule
+    ref = moment(one.state.x.numpy(), c1[0])
+    for c in (0, 1):  # measured: 1.5e-4 relative
+        np.testing.assert_allclose(moment(xf[capf == c], cf[c]), ref, rtol=1e-3)
+
+
+def test_bending_runs_at_lambda_not_one_with_explicit_steps():
+    """membrane.bending at lambda = 2 with numerics.bending_step = "explicit": dt = "auto" takes the bending
+    modes' limit (times (1 + lambda) / 2 >= 1: unchanged above lambda = 1) and the run completes."""
+    from warpcapsule import stepper
+
+    d = {"capsule": {"mesh": "geodesic", "subdivisions": 2}, "membrane": {"law": "neo-hookean", "G": 0.1, "bending": 0.1},
+         "flow": {"viscosity_ratio": 2.0}, "numerics": {"bending_step": "explicit"},
+         "time": {"dt": "auto", "integrator": "rk23", "t_end": 0.05}}
+    s = sc.from_dict(d)
+    flat = sc.from_dict({**d, "membrane": {"law": "neo-hookean", "G": 0.1}})
+    assert stepper.scene_dt_limit(s) < 0.5 * stepper.scene_dt_limit(flat)  # the bending modes set it (0.022, 0.117)
+    sim = simulation.Simulation(Model.from_scene(s))
+    assert sim.run().status == "completed" and sim.velocity.name == "gmres"
+    assert sim.series("D_xy")[-1] > 0

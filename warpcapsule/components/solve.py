@@ -9,7 +9,9 @@ composed once from the scene's components.
              (1 + kappa) u - (kappa / 4 pi) D[u] = b,  kappa = (1 - lambda) / (1 + lambda),
              b = 2 / (1 + lambda) times the lambda = 1 velocity, solved by SciPy's GMRES (a
              LinearOperator over the double-layer kernel) warm-started from the last solution, then
-             the volume constraint. Stats: `iterations` and `residual` of the last solve.
+             the volume constraint. Stats: `iterations` and `residual` of the last solve. With several
+             capsules D runs over every surface (the principal value on the target's own) and b has
+             the single layer's near field between capsules, as the explicit solve does.
 
     vel = model.velocity()
     vel(x, u)                   u (n,) vec3 at positions x (n,) vec3, with the flow's current grad_u
@@ -156,6 +158,10 @@ class GMRESSolve(ExplicitSolve):
         T, n = model.types, model.n_nodes
         self.area, self.normal = model.zeros(model.scalar, n), model.zeros(T.vec3, n)
         self.w, self.dw = model.zeros(T.vec3, n), model.zeros(T.vec3, n)
+        self.near_count = model.zeros(int, n)  # other capsules' triangles refined per node (last matvec)
+        # the double layer's near rule between capsules (max_level, reach, resolve): tests/test_double_layer.py
+        self.dl_near_rule = (5, 3.0, 4.0)
+        self.cap_node_start = model.ints(model.mesh.capsule_node_start)
         self.np_dtype = np.float64 if model.scalar.__name__ == "float64" else np.float32
         self.last = None
         self.iterations = self.solves = self.iterations_total = 0
@@ -163,31 +169,48 @@ class GMRESSolve(ExplicitSolve):
 
     @property
     def pass_names(self) -> list:
-        names = [p for c in (self.forces, self.far, self.near) for p in c.passes]
-        return names + ["node_geometry", "dl_subtracted (GMRES)"] + (list(self.constraint.passes) if self.constraint else [])
+        names = [p for c in (self.forces, self.far, self.near, self.cross) if c is not None for p in c.passes]
+        dl = ["node_geometry", "dl_subtracted (GMRES)"] + (["dl_cross_near (GMRES)"] if self.cross is not None else [])
+        return names + dl + (list(self.constraint.passes) if self.constraint else [])
+
+    def geometry(self, x):
+        """The double layer's geometry at x: node areas and normals, and (several capsules) the capsules' BVH
+        refitted for the near field between them. `double_layer` uses the last one."""
+        from ..kernels import double_layer
+
+        A = self.model.arrays
+        double_layer.launch_node_geometry(self.k_dl, x, A["tris"], A["tri_weight"], A["node_tri_start"], A["node_tri"],
+                                          self.area, self.normal)
+        if self.cross is not None:
+            self.cross.bvh.update(x)
 
     def double_layer(self, x, w: np.ndarray) -> np.ndarray:
-        """D[w] at the nodes (host in, host out), geometry from the last `node_geometry`."""
+        """D[w] at the nodes (host in, host out), geometry from the last `geometry(x)`: the node rule over every
+        surface, and with several capsules (numerics.cross_near) the refined rule for other capsules'
+        triangles near a node (kernels/double_layer.py dl_cross_near; `near_count` the triangles per node)."""
         from ..kernels import double_layer
 
         self.w.assign(w.astype(self.np_dtype))
-        double_layer.launch_dl_subtracted(self.k_dl, x, self.area, self.normal, self.model.arrays["node_capsule"],
-                                          self.w, self.dw)
+        double_layer.launch_dl_subtracted(self.k_dl, x, self.area, self.normal, self.w, self.dw, self.model.pool)
+        if self.cross is not None:
+            A = self.model.arrays
+            double_layer.launch_dl_cross_near(self.k_dl, x, A["node_capsule"], self.cross.bvh.ids,
+                                              self.cross.cap_tri_start, self.cap_node_start, self.cross.radius, A["tris"],
+                                              A["tri_weight"], self.area, self.normal, self.w, *self.dl_near_rule, self.dw,
+                                              self.near_count)
         return self.dw.numpy().astype(np.float64)
 
     def __call__(self, x, u, grad_u=None):
         from scipy.sparse.linalg import LinearOperator, gmres
 
-        from ..kernels import double_layer
-
         m = self.model
         self.forces.evaluate(x)
         self.far.evaluate(x, self.forces.outputs["tri_q"])
         self.near.evaluate(x, self.far.outputs["far"], m.flow.grad_u if grad_u is None else grad_u, self.coef, u)
+        if self.cross is not None:  # several capsules: the single layer's near field between them
+            self.cross.evaluate(x, self.coef, u)
         b = self.scale * u.numpy().astype(np.float64).ravel()
-        A = m.arrays
-        double_layer.launch_node_geometry(self.k_dl, x, A["tris"], A["tri_weight"], A["node_tri_start"], A["node_tri"],
-                                          self.area, self.normal)
+        self.geometry(x)
         n = m.n_nodes
         kap = self.kappa
 
