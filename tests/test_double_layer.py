@@ -71,6 +71,27 @@ def test_velocity_at_rest_is_the_drops(lam):
     assert errs[1] < 2.5e-3 and errs[0] / errs[1] > 3.5, errs
 
 
+@pytest.mark.parametrize("lam", [1e3, 1e4])
+def test_a_nearly_rigid_capsule_needs_no_deflation(lam):
+    """lambda up to 1e4 (the rigid modes' eigenvalue 1 + kappa = 2 / (1 + lambda) down to 2e-4): GMRES from a cold
+    start converges in 8-10 iterations to 1e-8, and the small strain part of the velocity at rest,
+    5 / (2 lambda + 3) E . x, keeps the error it has at lambda = 100: 2.1e-2 and 5.3e-3 on s = 2, 3 (measured;
+    2.1e-2, 5.1e-3 at 100), so no Wielandt deflation is needed in the allowed range."""
+    errs = []
+    for s in (2, 3):
+        m = model(s, lam)
+        m.flow.set_time(0.0)
+        v = m.velocity()
+        u = m.zeros(m.types.vec3, m.n_nodes)
+        v(m.vectors(m.X), u)
+        X = m.X
+        rot = np.stack([0.5 * X[:, 1], -0.5 * X[:, 0], 0 * X[:, 0]], 1)
+        strain = 5 / (2 * lam + 3) * np.stack([0.5 * X[:, 1], 0.5 * X[:, 0], 0 * X[:, 0]], 1)
+        errs.append(np.abs(u.numpy() - rot - strain).max() / np.abs(strain).max())
+        assert v.residual < 1e-8 and v.iterations <= 12
+    assert errs[1] < 7e-3 and errs[0] / errs[1] > 3.5, errs
+
+
 def run(lam, s=3, t_end=0.05, dt=0.005):
     m = model(s, lam, time={"dt": dt, "integrator": "rk2", "t_end": t_end}, output={"every": 1})
     sim = simulation.Simulation(m)
@@ -124,7 +145,7 @@ def test_lambda_scene_checks():
     assert "dl_subtracted (GMRES)" in model(2, 3.0).velocity().pass_names
 
 
-@pytest.mark.parametrize("lam", [0.2, 10.0])
+@pytest.mark.parametrize("lam", [0.2, 10.0, 1e4])
 def test_particle_stress_of_a_drop_at_rest(lam, tmp_path):
     """At t = 0 (no membrane stress) the particle stress is the viscosity-ratio term alone: with
     u = Omega x x + 5/(2 lambda + 3) E . x, (lambda - 1) int (u n + n u) dS gives

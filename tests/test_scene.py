@@ -32,7 +32,7 @@ def test_parse_grids():
         ("[capsule]\nshape = 'cube'", "capsule.shape", "'sphere', 'spheroid', 'table'"),
         ("[capsule]\nshape = 'table'", "capsule.profile", "evans-fung"),
         ("[capsule]\naspect = 2.0", "capsule.aspect", "spheroid"),
-        ("[flow]\nviscosity_ratio = 500.0", "flow.viscosity_ratio", "must be in [0.01, 100]"),
+        ("[flow]\nviscosity_ratio = 5e4", "flow.viscosity_ratio", "must be in [0.01, 10000]"),
         ("[time]\nintegrator = 'leapfrog'", "time.integrator", "'euler'"),
         ("[time]\ndt = 'fast'", "time.dt", '"auto"'),
         ("[time]\ndt = 'auto'\nintegrator = 'rk2'", "time.dt", "'rk23'"),
