@@ -17,19 +17,23 @@ over the nodes (lumped areas A_j, area-weighted normals n_j), the target's own n
 
 With several capsules the integral runs over every surface: the principal value on the target's own,
 a regular integral over the others, where int T . n dS = 0 (the target lies outside them), so the
-same subtraction of w_i is exact there too. It is kept over the other capsules as well: across a
-narrow gap the velocity is nearly continuous, w_j - w_i is small where T . n is large, and the node
-rule's near-singular error falls with it (tests/test_double_layer.py measures both forms against a
-fine quadrature over gaps 1 to 0.1). So one sum over all nodes serves one capsule and several.
+same subtraction of w_i is exact there too, and one sum over all nodes serves one capsule and several.
+(The solve passes each capsule's density without its rigid motion, whose double layer vanishes
+outside it: components/solve.py GMRESSolve.rigid_free.)
 
 Near field between capsules (dl_cross_near, the double-layer analogue of kernels/cross_near.py): for a
-target i and a triangle t of another capsule within one of its element sizes (BVH query, exact
-point-triangle distance d, longest edge h), t's share of the node rule,
+target i and a triangle t of another capsule b within `reach` of its element sizes (BVH query with a
+box of half-width reach times b's current longest edge, exact point-triangle distance d, longest edge
+h), t's share of the node rule,
   sum_{v in t} (S_t / 3) (-6) ((w_v - w_i) . r_v)(r_v . n_v) r_v / |r_v|^5     (S_t its weighted area,
                                                                               n_v the node normals),
 which is exactly what the node sum above gave t (A_j = sum over j's triangles of S_t / 3), is replaced by
-the edge-midpoint rule on 4^L sub-triangles (L = ceil(log2(h / d)), at most max_level) of
-(w(y) - w_i) . T(y - x_i) . n_t with w linear on t and n_t its flat normal.
+the edge-midpoint rule on 4^L sub-triangles of the curved patch through t's nodes with their normals
+(Phong tessellation, alpha = 3/4; each sub-triangle flat between corners on the patch, with its own
+normal), L the smallest level >= 1 with 2^L d >= resolve h, at most max_level. Then, since int_b T . n
+dS = 0 for x_i outside b, the subtraction is moved from w_i to w_hat, the density (linear on the
+triangle) at the point of b nearest x_i: the hybrid rule's int_b of the kernel times (w_i - w_hat) is
+added. w - w_hat is small where the kernel peaks, whatever w does across the gap.
   node_geometry:  A_i = sum of a third of its triangles' areas (quadrature weights), n_i their
                   area-weighted normal (a gather over the node's triangles: deterministic)
 
@@ -166,7 +170,7 @@ def build(scalar):
                       area: wp.array(dtype=scalar), normal: wp.array(dtype=vec3), w: wp.array(dtype=vec3), max_level: int,
                       reach: scalar, resolve: scalar, out: wp.array(dtype=vec3), count: wp.array(dtype=int)):
         """out[i] += for each other capsule b with triangles near x_i: (refined - node rule) over those triangles,
-        and the subtraction moved from w_i to w at b's node nearest x_i (module docstring)."""
+        and the subtraction moved from w_i to w at b's point nearest x_i (module docstring)."""
         i = wp.tid()
         a = node_capsule[i]
         p = x[i]

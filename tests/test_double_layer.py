@@ -257,22 +257,49 @@ def other_capsule_errors(s, gap, cross_near=True):
 
 
 def test_double_layer_between_two_capsules_against_quadrature():
-    """Two unit spheres (geodesic s = 2, 3; s = 4 measured with scripts like this test), gaps 1, 0.3, 0.1. The
-    node rule alone (numerics.cross_near = false) against the near rule between capsules (dl_cross_near:
-    curved sub-triangles within 3 element sizes, the subtraction at the nearest point of the other capsule):
+    """Two unit spheres (geodesic s = 2, 3; s = 4 measured with the same helper), gaps 1 to 0.1. The density
+    goes in rigid-free (GMRESSolve.rigid_free), so a translation of one capsule beside a rotation of the
+    other gives exactly 0 (measured 1e-15). For a global linear field E . x, the other capsule's part of D
+    against a fine quadrature (relative to the largest value), node rule alone -> with the near rule:
 
-    | gap | linear field, s = 2 / 3 / 4: node rule -> near rule | piecewise rigid (exact 0) |
-    | 1 | 2.9e-3 / 7.8e-4 / 1.7e-4 (no triangle that near at s >= 3) | 3.2e-3 / 7.2e-4 / 1.7e-4 |
-    | 0.3 | 4.0e-2 -> 1.2e-2 / 6.1e-3 -> 2.0e-3 / 1.6e-3 | 0.43 -> 2.3e-2 / 3.7e-2 -> 1.6e-2 / 9.4e-3 |
-    | 0.1 | 0.29 -> 4.1e-2 / 5.6e-2 -> 8.3e-3 / 8.7e-3 -> 1.3e-3 | 20 -> 6.0e-2 / 1.6 -> 1.8e-2 / 0.10 -> 2.3e-2 |
-    """
-    for gap, lin_max, rig_max in ((1.0, 1e-3, 1e-3), (0.3, 2.5e-3, 2e-2), (0.1, 1.2e-2, 2.5e-2)):
+    | gap | s = 2 | s = 3 | s = 4 |
+    | 1 | 3.5e-3 | 9.1e-4 (no triangle that near at s >= 3) | 2.1e-4 |
+    | 0.3 | 0.11 -> 1.2e-2 | 5.8e-3 -> 2.0e-3 | 1.8e-3 (none that near) |
+    | 0.1 | 6.9 -> 4.1e-2 | 0.70 -> 8.3e-3 | 4.4e-2 -> 1.3e-3 |
+    | 0.05, 0.03 (near rule) | 5.9e-2, 6.4e-2 | 1.2e-2, 1.4e-2 | |
+
+    (The node rule alone is this poor because the rigid-free density jumps across the gap; the near rule
+    subtracts the density at the nearest point of the other capsule and so does not mind the jump.)"""
+    for gap, lin_max in ((1.0, 1.2e-3), (0.3, 2.5e-3), (0.1, 1.2e-2)):
         lin, rig = other_capsule_errors(3, gap)
-        assert lin < lin_max and rig < rig_max, (gap, lin, rig)
+        assert lin < lin_max and rig < 1e-12, (gap, lin, rig)
     coarse = other_capsule_errors(2, 0.1)
     assert coarse[0] / other_capsule_errors(3, 0.1)[0] > 3  # converging with the mesh
     node_rule = other_capsule_errors(3, 0.1, cross_near=False)
-    assert node_rule[0] > 5 * other_capsule_errors(3, 0.1)[0] and node_rule[1] > 1.0  # what the near rule is for
+    assert node_rule[0] > 20 * other_capsule_errors(3, 0.1)[0]  # what the near rule is for
+
+
+def test_a_pair_at_large_lambda_converges_in_lambda():
+    """At large lambda the rigid modes' eigenvalue 2 / (1 + lambda) magnifies any rigid part that the discrete
+    double layer between capsules gives a rigid motion (an independent review measured capsule 0's x-velocity
+    at rest 0.100, 0.107, 0.149 at lambda = 1e2, 1e3, 1e4 on s = 2, gap 1, before the density went in
+    rigid-free). Now: 0.0996, 0.1024, 0.1027 (an O(1 / lambda) approach; spin -0.5), and on s = 3 0.0969,
+    0.0996, 0.0999: the mesh difference (2.8 %) does not grow with lambda."""
+    out = {}
+    for lam in (1e2, 1e3, 1e4):
+        d = {"capsule": [{"mesh": "geodesic", "subdivisions": 2, "center": [0.0, 0.0, 0.0]},
+                         {"mesh": "geodesic", "subdivisions": 2, "center": [3.0 / math.sqrt(2), 3.0 / math.sqrt(2), 0.0]}],
+             "membrane": {"law": "neo-hookean", "G": 0.1}, "flow": {"viscosity_ratio": lam}}
+        m = Model.from_scene(sc.from_dict(d))
+        m.flow.set_time(0.0)
+        v = m.velocity()
+        u = m.zeros(m.types.vec3, m.n_nodes)
+        v(m.vectors(m.X), u)
+        U, cap = u.numpy().astype(np.float64), m.mesh.node_capsule
+        out[lam] = (U[cap == 0].mean(0)[0],)
+        assert v.residual < 1e-8
+    np.testing.assert_allclose([out[l][0] for l in (1e2, 1e3, 1e4)], [0.0996, 0.1024, 0.1027], atol=5e-4)
+    assert abs(out[1e4][0] - out[1e3][0]) < 0.2 * abs(out[1e3][0] - out[1e2][0])  # the approach is O(1 / lambda)
 
 
 def pair_run(lam, t_end=0.1, centers=((-1.2, 0.3, 0.0), (1.2, -0.3, 0.0)), s=2):
@@ -289,9 +316,12 @@ def test_a_pair_at_lambda_near_one_joins_the_explicit_pair():
     """Two capsules 0.47 a apart (geodesic s = 2, inside the near rules' reach): lambda = 1 -+ 1e-3 through
     the GMRES path (double layer over both surfaces, both near rules) against the explicit lambda = 1 pair:
     D_xy and the centroids differ by -+ 1e-3 dX/dlambda, antisymmetric (measured: within 1 %), with
-    dD/dlambda near the single capsule's -5 t / 25 (as in test_continuity_at_lambda_one). A coupling
-    missing at lambda != 1 (the single layer's near field in b, the double layer between capsules) would
-    show as a jump of O(1) times its size instead."""
+    dD/dlambda near the single capsule's -5 t / 25 (as in test_continuity_at_lambda_one). What this catches:
+    a right-hand side b that differs from the explicit pair's velocity (the single layer's near field
+    between capsules left out of b would show as a jump at lambda -> 1). What it cannot catch: any error
+    in the double layer itself, which enters with kappa and changes sign with lambda - 1 as the correct
+    one does (an independent review checked: the own-capsule-only double layer passes too); the
+    quadrature test above covers that."""
     D1, c1, s1 = pair_run(1.0)
     assert s1.velocity.name == "explicit"
     Dm, cm, sm = pair_run(0.999)

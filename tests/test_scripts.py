@@ -93,8 +93,11 @@ def test_near_gap_script(tmp_path):
 def test_interception_script(tmp_path):
     import interception
 
-    interception.main(["--G", "0.1", "--offsets", "0.5", "--subdivisions", "1", "--t-end", "0.3", "--out", str(tmp_path)])
+    interception.main(["--G", "0.1", "--offsets", "0.5", "--lams", "1,2", "--subdivisions", "1", "--t-end", "0.3",
+                       "--out", str(tmp_path)])
     assert (tmp_path / "interception.md").exists() and (tmp_path / "interception.png").exists()
+    rows = [l for l in (tmp_path / "interception.md").read_text().splitlines() if l.startswith("| 0.1 |")]
+    assert [r.split("|")[2].strip() for r in rows] == ["1", "2"] and all("completed" in r for r in rows)
 
 
 def test_benchmark_part_c(tmp_path):

@@ -205,3 +205,15 @@ def test_the_O_G_normal_stress_is_approached_under_refinement(tmp_path):
     assert err[0] > err[1] > err[2], n1
     rich = n1[2] + (n1[2] - n1[1]) / ((32 / 24) ** 2 - 1)
     np.testing.assert_allclose(rich, 19.0, rtol=0.005)
+
+
+@pytest.mark.parametrize("lam", [0.2, 3.0, 1e4])
+def test_the_kinematic_stresslet_at_any_lambda_starts_at_the_drops(lam):
+    """At t = 0 (no membrane stress yet) the surface moves as a drop's, Omega x + 5 / (2 lambda + 3) E x, and
+    the stresslet from the surface velocity is 2 (lambda - 1) / (2 lambda + 3) Sigma^S: the closed form that
+    tests/test_double_layer.py checks the runs' particle stress against (with its (lambda - 1) term); it
+    tends to the rigid sphere's 1 as lambda grows, and the order-1 Sigma_xy settles to 1 for every lambda."""
+    r = theory.rotation_theory([0.0, 40.0], 0.05, lam=lam)
+    np.testing.assert_allclose(r["Sxy"][0], 2 * (lam - 1) / (2 * lam + 3), rtol=1e-12)
+    if lam < 100:  # a nearly rigid capsule relaxes over a time of order lambda G / k
+        np.testing.assert_allclose(r["Sxy"][-1], 1.0, atol=1e-6)

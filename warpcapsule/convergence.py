@@ -135,6 +135,7 @@ def study(scene, grids, dts, integrators=("rk2",), precisions=("fp64",), outputs
     its own stable step, so the coarse grids stay cheap; its time error is checked by the time ladder),
     the first integrator (rk23 for auto) and the first precision; the time ladder runs the finest grid
     over dts (or tols) for every integrator and precision."""
+    warn = log or logging.getLogger(__name__).warning  # a ladder that is not monotone
     log = log or logging.getLogger(__name__).info
     runs = []
     space_tol = min(tols) if tols else 1e-6
@@ -145,7 +146,7 @@ def study(scene, grids, dts, integrators=("rk2",), precisions=("fp64",), outputs
         space.append(r)
         log(r.summary)
     time_runs = _time_ladders(scene, grids, dts, tols, integrators, precisions, outputs, device, runs, log)
-    refs, orders = analyse(space, time_runs, outputs, dts, log)
+    refs, orders = analyse(space, time_runs, outputs, dts, warn)
     fill_errors(runs, refs, outputs)
     return runs, refs, orders
 

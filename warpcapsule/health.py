@@ -14,7 +14,10 @@ Detectors (device reductions in kernels/health.py; thresholds in the scene's [ch
     (warpcapsule/contact.py): with the near field between capsules (components/cross_near.py) the
     error at the nearest node stays at 1.0-1.4e-3 down to a tenth of an edge (geodesic s = 3 against
     s = 6, scripts/near_gap.py; 1e-3 far away); the regular rule alone degrades below half an edge
-    (3.9e-3 at 0.33, 9.6e-3 at 0.1), so without it the limit is at least 0.5.
+    (3.9e-3 at 0.33, 9.6e-3 at 0.1), so without it the limit is at least 0.5. At lambda != 1 the double
+    layer between capsules has its own near rule (kernels/double_layer.py: 8.3e-3 at 0.66 of an edge,
+    1.4e-2 at 0.2 on s = 3, tests/test_double_layer.py); its node rule alone reads 0.11 at one edge and 0.70
+    at 0.66 edges (s = 2, 3), so without the near rules the limit at lambda != 1 is at least 2 edges.
 Each raises `StopRun` naming the condition; the run keeps every good frame and says what to change.
 
 Steady state (frames): the means of D_xy and theta over the last two checks.steady_window of kt
@@ -157,7 +160,10 @@ class HealthMonitor:
                           'use membrane.forces = "energy" (volume constraint) or a finer grid', "volume")
         if self.gaps is not None:
             ratio = h["gap_edges"]  # in the partner's (the source's) edges, over every partner
-            lim = cfg.gap if self.model.scene.numerics.cross_near else max(cfg.gap, 0.5)  # the regular rule alone
+            sc_ = self.model.scene
+            lim = cfg.gap if sc_.numerics.cross_near else max(cfg.gap, 0.5)  # the regular rule alone
+            if not sc_.numerics.cross_near and sc_.flow.viscosity_ratio != 1.0:
+                lim = max(lim, 2.0)  # the double layer's node rule alone: 0.1-0.7 relative error at 1 edge or less
             if np.any(ratio < lim):
                 i = int(np.argmin(ratio))
                 j = int(h["gap_edges_partner"][i])

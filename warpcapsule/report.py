@@ -160,7 +160,7 @@ def write_report(path, out=None, frames=None, field: str | None = None, movie: s
             lines.append(f"| {c} | {run.D_xy[-1, c]:.5g} | {run.theta[-1, c] / np.pi:.5g} | "
                          f"{np.asarray(run.diagnostics['volume'])[-1, c]:.6g} | {cc} |")
 
-    if rot is not None and len(sched) == 1:
+    if rot is not None and sched == [(0.0, 1.0)]:  # steady shear at the scene's rate k throughout
         st = theory.steady_rheology(G, law, C, lam=lam, prestress=pre, bending=mem.bending,
                                     spontaneous_curvature=mem.spontaneous_curvature)
         lines += ["", "Small-deformation theory of this capsule in steady shear (theory.steady_rheology; capsule 0's "
@@ -237,7 +237,7 @@ def write_report(path, out=None, frames=None, field: str | None = None, movie: s
         if rot is not None:  # order 1 for Sigma_xy, O(G) for N1 (transient) and N2 (steady only)
             ax[0].plot(tt, rot["Sxy"], "k:", label="first-order theory")
             ax[1].plot(tt, rot["N1"], "k:", label=r"$O(G)$ theory")
-            if len(sched) == 1:  # steady shear throughout: the steady N2 over the late half only
+            if sched == [(0.0, 1.0)]:  # steady shear at rate k throughout: the steady N2 over the late half only
                 st = theory.steady_rheology(G, law, C, lam=lam, prestress=pre, bending=mem.bending,
                                             spontaneous_curvature=mem.spontaneous_curvature)
                 ax[2].hlines(st["N2"], 0.5 * t[-1], t[-1], color="k", ls=":", lw=0.8,

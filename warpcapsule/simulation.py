@@ -74,7 +74,7 @@ class Finished(Exception):
 def deformation_limit(limit: float = 0.95, key: str | None = None):
     """A frame check: stop once D_xy exceeds `limit` (an elongation no grid of this size follows); `key`
     names the scene key that set it, for the reason."""
-    name = f"checks.max_deformation = {limit:g}" if key else f"{limit:g}"
+    name = f"{key} = {limit:g}" if key else f"{limit:g}"
 
     def check(sim, d):
         if float(np.max(d["D_xy"])) > limit:

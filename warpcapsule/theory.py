@@ -204,7 +204,7 @@ def mode_relaxation_times(l: int, law: str = "seed", C: float = 1.0, bending: fl
 #        Sigma_xy / Sigma^S = r - 0.4 (dzeta/dt + 3 dpsi/dt)          (order 1: -(4/5)(L/2 + M/5) of
 #                                                                       stresslet_theory at lambda = 1),
 #        N1 / Sigma^S = 0.8 (1, 3) . (r y - dy'/dt) = -0.8 (1, 3) . A y'   (order G, transient too),
-#        N2 / Sigma^S = -N1 / 2 + (6/7) J  at steady state               (the h term: (20 pi / 7) J E.E).
+#        N2 / Sigma^S = -N1 / 2 + (6/7) J  at steady state   (the h term: (80 pi / 7) J E.E, less its trace).
 #    Steady (lambda = 1, every law here): N1 = 19.0 G Sigma^S, N2 = -(29/7) G Sigma^S = -4.143 G Sigma^S.
 #    The terms not written are even in E (nonlinear strains, the geometry of the load) and reach neither
 #    theta nor N1 at O(G); at steady state they reach no stresslet term at O(G) at all, because the

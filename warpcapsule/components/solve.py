@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import warp as wp
 
 from ..registry import Registry
 from .base import Component
@@ -162,6 +163,10 @@ class GMRESSolve(ExplicitSolve):
         # the double layer's near rule between capsules (max_level, reach, resolve): tests/test_double_layer.py
         self.dl_near_rule = (5, 3.0, 4.0)
         self.cap_node_start = model.ints(model.mesh.capsule_node_start)
+        self.dl_radius = wp.zeros(model.n_capsules, dtype=wp.float32, device=model.device)
+        tri = model.mesh.triangles
+        self._tri_cap = np.searchsorted(model.mesh.capsule_tri_start, np.arange(tri.shape[0]), side="right") - 1
+        self._rigid = []
         self.np_dtype = np.float64 if model.scalar.__name__ == "float64" else np.float32
         self.last = None
         self.iterations = self.solves = self.iterations_total = 0
@@ -174,15 +179,46 @@ class GMRESSolve(ExplicitSolve):
         return names + dl + (list(self.constraint.passes) if self.constraint else [])
 
     def geometry(self, x):
-        """The double layer's geometry at x: node areas and normals, and (several capsules) the capsules' BVH
-        refitted for the near field between them. `double_layer` uses the last one."""
+        """The double layer's geometry at x: node areas and normals; with several capsules also each capsule's
+        rigid motions (for `rigid_free`), its current longest edge (the near rule's search box) and the
+        capsules' BVH refitted. `double_layer` uses the last one."""
         from ..kernels import double_layer
 
-        A = self.model.arrays
+        m = self.model
+        A = m.arrays
         double_layer.launch_node_geometry(self.k_dl, x, A["tris"], A["tri_weight"], A["node_tri_start"], A["node_tri"],
                                           self.area, self.normal)
+        if m.n_capsules > 1:
+            X = x.numpy().astype(np.float64)
+            area = self.area.numpy().astype(np.float64)
+            self._rigid = []
+            for c in range(m.n_capsules):
+                sl = slice(int(m.mesh.capsule_node_start[c]), int(m.mesh.capsule_node_start[c + 1]))
+                r = X[sl] - np.average(X[sl], axis=0, weights=area[sl])
+                modes = np.stack([np.broadcast_to(e, r.shape) for e in np.eye(3)] + [np.cross(e, r) for e in np.eye(3)], -1)
+                B = modes.reshape(-1, 6)  # (3 n_c, 6): translations and rotations about the centroid
+                Wt = np.repeat(area[sl], 3)
+                self._rigid.append((sl, B, np.linalg.solve(B.T @ (Wt[:, None] * B), (B * Wt[:, None]).T)))
         if self.cross is not None:
             self.cross.bvh.update(x)
+            t = m.mesh.triangles
+            X = x.numpy().astype(np.float64)
+            edge = np.max([np.linalg.norm(X[t[:, (k + 1) % 3]] - X[t[:, k]], axis=1) for k in range(3)], axis=0)
+            h = np.array([edge[self._tri_cap == c].max() for c in range(m.n_capsules)])
+            # a triangle within reach * h (h <= the capsule's longest edge now) has its nearest point in this box
+            self.dl_radius.assign((self.dl_near_rule[1] * h * 1.001).astype(np.float32))
+
+    def rigid_free(self, w: np.ndarray) -> np.ndarray:
+        """w less each capsule's rigid motion (its area-weighted least-squares projection onto the six modes).
+        The double layer of a rigid motion of a capsule is zero outside it (and exactly zero on itself in the
+        subtracted form), so D[w] = D[rigid_free(w)] in the continuum; the discrete rule between capsules only
+        approaches that, and at large lambda the rigid modes' small eigenvalue 2 / (1 + lambda) would magnify
+        the difference (an independent review measured it), so the density goes in rigid-free."""
+        w = np.array(w, dtype=np.float64, copy=True)
+        for sl, B, P in self._rigid:
+            wc = w[sl].reshape(-1)
+            w[sl] = (wc - B @ (P @ wc)).reshape(-1, 3)
+        return w
 
     def double_layer(self, x, w: np.ndarray) -> np.ndarray:
         """D[w] at the nodes (host in, host out), geometry from the last `geometry(x)`: the node rule over every
@@ -190,12 +226,14 @@ class GMRESSolve(ExplicitSolve):
         triangles near a node (kernels/double_layer.py dl_cross_near; `near_count` the triangles per node)."""
         from ..kernels import double_layer
 
+        if self.model.n_capsules > 1:
+            w = self.rigid_free(w)
         self.w.assign(w.astype(self.np_dtype))
         double_layer.launch_dl_subtracted(self.k_dl, x, self.area, self.normal, self.w, self.dw, self.model.pool)
         if self.cross is not None:
             A = self.model.arrays
             double_layer.launch_dl_cross_near(self.k_dl, x, A["node_capsule"], self.cross.bvh.ids,
-                                              self.cross.cap_tri_start, self.cap_node_start, self.cross.radius, A["tris"],
+                                              self.cross.cap_tri_start, self.cap_node_start, self.dl_radius, A["tris"],
                                               A["tri_weight"], self.area, self.normal, self.w, *self.dl_near_rule, self.dw,
                                               self.near_count)
         return self.dw.numpy().astype(np.float64)
