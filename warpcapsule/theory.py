@@ -188,8 +188,9 @@ def mode_relaxation_times(l: int, law: str = "seed", C: float = 1.0, bending: fl
 #        dy/dt = A y + r b,    dy'/dt = A y' + r y            (r = k(t)/k)
 #    (the -r y' that the bracket also adds to dy/dt is O(G^2) beside A y, smaller than the dropped terms
 #    even in E, and left out: y is BB&R's). No term even in E reaches y' (the only part of the shape not
-#    symmetric about the pi/4 line). On the xy-trace r = 1 + J sin 2 phi + J' cos 2 phi, so theta = pi/4 - atan2(J', J) / 2:
-#    theta - pi/4 = -6.0625 G at steady state for every law here (their linear moduli agree).
+#    symmetric about the pi/4 line). On the xy-trace r = 1 + J sin 2 phi + J' cos 2 phi, so
+#    theta = pi/4 - atan2(J', J) / 2: theta - pi/4 = -6.0625 G at steady state at lambda = 1 for every law
+#    here (their linear moduli agree); -3.97 G at lambda = 0.2, -11.29 G at lambda = 3.
 # 2. The stresslet from the surface velocity. The particle stresslet is the far-field stresslet of the
 #    exterior disturbance flow (Batchelor 1970: true for any viscosity ratio), fixed by the disturbance
 #    velocity v on the surface. By the reciprocal theorem with the flow past a fixed rigid sphere in a
@@ -205,7 +206,8 @@ def mode_relaxation_times(l: int, law: str = "seed", C: float = 1.0, bending: fl
 #                                                                       stresslet_theory at lambda = 1),
 #        N1 / Sigma^S = 0.8 (1, 3) . (r y - dy'/dt) = -0.8 (1, 3) . A y'   (order G, transient too),
 #        N2 / Sigma^S = -N1 / 2 + (6/7) J  at steady state   (the h term: (80 pi / 7) J E.E, less its trace).
-#    Steady (lambda = 1, every law here): N1 = 19.0 G Sigma^S, N2 = -(29/7) G Sigma^S = -4.143 G Sigma^S.
+#    Steady (every lambda, every law here): N1 = 19.0 G Sigma^S, N2 = -(29/7) G Sigma^S = -4.143 G Sigma^S
+#    (y at steady state, -A^-1 b, does not depend on lambda).
 #    The terms not written are even in E (nonlinear strains, the geometry of the load) and reach neither
 #    theta nor N1 at O(G); at steady state they reach no stresslet term at O(G) at all, because the
 #    second-order displacement does not move in the lab frame. So N1, N2 and theta - pi/4 at O(G) depend
