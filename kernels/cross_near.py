@@ -83,6 +83,31 @@ def build(scalar):
         return wp.length(p - closest_point(p, a, b, c))
 
     @wp.func
+    def sub_corners(i: int, j: int, up: int):
+        """Barycentric corners (along x1, along x2; in units of 1/n) of the sub-triangle (i, j, up) of a triangle
+        cut into n^2: up = 0 has corners (i, j), (i + 1, j), (i, j + 1) in the parent's orientation, up = 1
+        (for j < n - i - 1) has (i + 1, j + 1), (i + 1, j), (i, j + 1), which run the other way round."""
+        a1 = scalar(i)
+        a2 = scalar(j)
+        if up == 1:
+            a1 = scalar(i + 1)
+            a2 = scalar(j + 1)
+        return a1, a2, scalar(i + 1), scalar(j), scalar(i), scalar(j + 1)
+
+    @wp.func
+    def edge_midpoint(e: int, a1: scalar, a2: scalar, b1: scalar, b2: scalar, c1: scalar, c2: scalar):
+        """The midpoint of edge e (ab, bc, ca) of a sub-triangle with those corners (the same units)."""
+        u1 = half * (a1 + b1)
+        u2 = half * (a2 + b2)
+        if e == 1:
+            u1 = half * (b1 + c1)
+            u2 = half * (b2 + c2)
+        elif e == 2:
+            u1 = half * (c1 + a1)
+            u2 = half * (c2 + a2)
+        return u1, u2
+
+    @wp.func
     def sub_rule(p: vec3, x0: vec3, x1: vec3, x2: vec3, f0: vec3, f1: vec3, f2: vec3, w: scalar, n: int):
         """sum over the n^2 sub-triangles of the edge-midpoint rule, positions and density linear."""
         acc = vec3(zero, zero, zero)
@@ -93,25 +118,9 @@ def build(scalar):
             for j in range(n - i):
                 for up in range(2):
                     if up == 0 or j < n - i - 1:
-                        # barycentric corners (along x1, along x2) of this sub-triangle
-                        a1 = scalar(i)
-                        a2 = scalar(j)
-                        b1 = scalar(i + 1)
-                        b2 = scalar(j)
-                        c1 = scalar(i)
-                        c2 = scalar(j + 1)
-                        if up == 1:
-                            a1 = scalar(i + 1)
-                            a2 = scalar(j + 1)
+                        a1, a2, b1, b2, c1, c2 = sub_corners(i, j, up)
                         for e in range(3):
-                            u1 = half * (a1 + b1)
-                            u2 = half * (a2 + b2)
-                            if e == 1:
-                                u1 = half * (b1 + c1)
-                                u2 = half * (b2 + c2)
-                            elif e == 2:
-                                u1 = half * (c1 + a1)
-                                u2 = half * (c2 + a2)
+                            u1, u2 = edge_midpoint(e, a1, a2, b1, b2, c1, c2)
                             s1 = u1 * inv
                             s2 = u2 * inv
                             s0 = one - s1 - s2
@@ -178,7 +187,7 @@ def build(scalar):
         d[i] = point_triangle_distance(p[i], a[i], b[i], c[i])
 
     return SimpleNamespace(cross_near=cross_near, distances=distances, point_triangle_distance=point_triangle_distance,
-                           closest_point=closest_point)
+                           closest_point=closest_point, sub_corners=sub_corners, edge_midpoint=edge_midpoint)
 
 
 def launch_cross_near(k, x, node_capsule, meshes, cap_tri_start, radius, tris, tri_weight, corner, tri_q, max_level,

@@ -93,7 +93,8 @@ def build(scalar):
                 acc += r * (-six * area[j] * wp.dot(w[j] - wi, r) * wp.dot(r, normal[j]) / r5)
         out[i] = acc
 
-    closest = _cross.build(scalar).closest_point
+    near = _cross.build(scalar)
+    closest, sub_corners, edge_midpoint = near.closest_point, near.sub_corners, near.edge_midpoint
     one = scalar(1.0)
 
     mat33 = T.mat33
@@ -129,34 +130,23 @@ def build(scalar):
             for j in range(n - i):
                 for up in range(2):
                     if up == 0 or j < n - i - 1:
-                        a1 = scalar(i) * inv
-                        a2 = scalar(j) * inv
-                        b1 = scalar(i + 1) * inv
-                        b2 = scalar(j) * inv
-                        c1 = scalar(i) * inv
-                        c2 = scalar(j + 1) * inv
-                        if up == 1:
-                            a1 = scalar(i + 1) * inv
-                            a2 = scalar(j + 1) * inv
-                        pa = phong(one - a1 - a2, a1, a2, x0, x1, x2, n0, n1, n2)
-                        pb = phong(one - b1 - b2, b1, b2, x0, x1, x2, n0, n1, n2)
-                        pc = phong(one - c1 - c2, c1, c2, x0, x1, x2, n0, n1, n2)
+                        a1, a2, b1, b2, c1, c2 = sub_corners(i, j, up)
+                        pa = phong(one - (a1 + a2) * inv, a1 * inv, a2 * inv, x0, x1, x2, n0, n1, n2)
+                        pb = phong(one - (b1 + b2) * inv, b1 * inv, b2 * inv, x0, x1, x2, n0, n1, n2)
+                        pc = phong(one - (c1 + c2) * inv, c1 * inv, c2 * inv, x0, x1, x2, n0, n1, n2)
                         c = wp.cross(pb - pa, pc - pa)
                         if up == 1:  # these corners run the other way round
                             c = -c
                         S = half * tw * wp.length(c)
                         ns = wp.normalize(c)
                         for e in range(3):
-                            u1 = half * (a1 + b1)
-                            u2 = half * (a2 + b2)
-                            y = (pa + pb) * half
+                            u1, u2 = edge_midpoint(e, a1, a2, b1, b2, c1, c2)
+                            u1 = u1 * inv
+                            u2 = u2 * inv
+                            y = (pa + pb) * half  # the same edge's midpoint on the flat sub-triangle
                             if e == 1:
-                                u1 = half * (b1 + c1)
-                                u2 = half * (b2 + c2)
                                 y = (pb + pc) * half
                             elif e == 2:
-                                u1 = half * (c1 + a1)
-                                u2 = half * (c2 + a2)
                                 y = (pc + pa) * half
                             K = dl_kernel(p, y, ns, S * third)
                             acc += K * (w0 * (one - u1 - u2) + w1 * u1 + w2 * u2 - wi)

@@ -49,6 +49,21 @@ def test_double_layer_identities_with_order():
     assert errs[-1] < 2e-3 and np.all(order > 1.8), (errs, order)
 
 
+def velocity_at_rest(m):
+    """The node velocities (host, fp64) of model m at t = 0 (no membrane stress), and its velocity solve."""
+    m.flow.set_time(0.0)
+    v = m.velocity()
+    u = m.zeros(m.types.vec3, m.n_nodes)
+    v(m.vectors(m.X), u)
+    return u.numpy().astype(np.float64), v
+
+
+def drop_velocity_parts(X, lam):
+    """The drop's velocity at rest, Omega x x and 5 / (2 lambda + 3) E . x, for positions X (simple shear, k = 1)."""
+    rot = np.stack([0.5 * X[:, 1], -0.5 * X[:, 0], 0 * X[:, 0]], 1)
+    return rot, 5 / (2 * lam + 3) * np.stack([0.5 * X[:, 1], 0.5 * X[:, 0], 0 * X[:, 0]], 1)
+
+
 @pytest.mark.parametrize("lam", [0.1, 0.5, 2.0, 5.0, 10.0])
 def test_velocity_at_rest_is_the_drops(lam):
     """The node velocity of the unstressed sphere: Omega x x + 5 / (2 lambda + 3) E . x (simple shear:
@@ -58,15 +73,9 @@ def test_velocity_at_rest_is_the_drops(lam):
     errs = []
     for s in (2, 3):
         m = model(s, lam)
-        m.flow.set_time(0.0)
-        v = m.velocity()
-        u = m.zeros(m.types.vec3, m.n_nodes)
-        v(m.vectors(m.X), u)
-        X = m.X
-        c = 5 / (2 * lam + 3)
-        ref = np.stack([0.5 * X[:, 1], -0.5 * X[:, 0], 0 * X[:, 0]], 1) + c * np.stack([0.5 * X[:, 1], 0.5 * X[:, 0],
-                                                                                    0 * X[:, 0]], 1)
-        errs.append(np.abs(u.numpy() - ref).max() / np.abs(ref).max())
+        u, v = velocity_at_rest(m)
+        ref = sum(drop_velocity_parts(m.X, lam))
+        errs.append(np.abs(u - ref).max() / np.abs(ref).max())
         assert v.residual < 1e-8 and 0 < v.iterations < 20
     assert errs[1] < 2.5e-3 and errs[0] / errs[1] > 3.5, errs
 
@@ -80,14 +89,9 @@ def test_a_nearly_rigid_capsule_needs_no_deflation(lam):
     errs = []
     for s in (2, 3):
         m = model(s, lam)
-        m.flow.set_time(0.0)
-        v = m.velocity()
-        u = m.zeros(m.types.vec3, m.n_nodes)
-        v(m.vectors(m.X), u)
-        X = m.X
-        rot = np.stack([0.5 * X[:, 1], -0.5 * X[:, 0], 0 * X[:, 0]], 1)
-        strain = 5 / (2 * lam + 3) * np.stack([0.5 * X[:, 1], 0.5 * X[:, 0], 0 * X[:, 0]], 1)
-        errs.append(np.abs(u.numpy() - rot - strain).max() / np.abs(strain).max())
+        u, v = velocity_at_rest(m)
+        rot, strain = drop_velocity_parts(m.X, lam)
+        errs.append(np.abs(u - rot - strain).max() / np.abs(strain).max())
         assert v.residual < 1e-8 and v.iterations <= 12
     assert errs[1] < 7e-3 and errs[0] / errs[1] > 3.5, errs
 
@@ -186,11 +190,7 @@ def test_fp32_solve_converges_and_is_close_to_fp64():
         m = Model.from_scene(sc.from_dict({"capsule": {"mesh": "geodesic", "subdivisions": 2},
                                            "membrane": {"law": "neo-hookean", "G": 0.1},
                                            "flow": {"viscosity_ratio": 5.0}}), precision=prec)
-        m.flow.set_time(0.0)
-        v = m.velocity()
-        out = m.zeros(m.types.vec3, m.n_nodes)
-        v(m.vectors(m.X), out)
-        u[prec] = out.numpy().astype(np.float64)
+        u[prec], v = velocity_at_rest(m)
         assert v.residual <= v.tol
     np.testing.assert_allclose(u["fp32"], u["fp64"], atol=1e-5 * np.abs(u["fp64"]).max())
 
@@ -291,12 +291,8 @@ def test_a_pair_at_large_lambda_converges_in_lambda():
                          {"mesh": "geodesic", "subdivisions": 2, "center": [3.0 / math.sqrt(2), 3.0 / math.sqrt(2), 0.0]}],
              "membrane": {"law": "neo-hookean", "G": 0.1}, "flow": {"viscosity_ratio": lam}}
         m = Model.from_scene(sc.from_dict(d))
-        m.flow.set_time(0.0)
-        v = m.velocity()
-        u = m.zeros(m.types.vec3, m.n_nodes)
-        v(m.vectors(m.X), u)
-        U, cap = u.numpy().astype(np.float64), m.mesh.node_capsule
-        out[lam] = (U[cap == 0].mean(0)[0],)
+        U, v = velocity_at_rest(m)
+        out[lam] = (U[m.mesh.node_capsule == 0].mean(0)[0],)
         assert v.residual < 1e-8
     np.testing.assert_allclose([out[l][0] for l in (1e2, 1e3, 1e4)], [0.0996, 0.1024, 0.1027], atol=5e-4)
     assert abs(out[1e4][0] - out[1e3][0]) < 0.2 * abs(out[1e3][0] - out[1e2][0])  # the approach is O(1 / lambda)

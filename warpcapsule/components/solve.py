@@ -188,21 +188,21 @@ class GMRESSolve(ExplicitSolve):
         A = m.arrays
         double_layer.launch_node_geometry(self.k_dl, x, A["tris"], A["tri_weight"], A["node_tri_start"], A["node_tri"],
                                           self.area, self.normal)
-        if m.n_capsules > 1:
-            X = x.numpy().astype(np.float64)
-            area = self.area.numpy().astype(np.float64)
-            self._rigid = []
-            for c in range(m.n_capsules):
-                sl = slice(int(m.mesh.capsule_node_start[c]), int(m.mesh.capsule_node_start[c + 1]))
-                r = X[sl] - np.average(X[sl], axis=0, weights=area[sl])
-                modes = np.stack([np.broadcast_to(e, r.shape) for e in np.eye(3)] + [np.cross(e, r) for e in np.eye(3)], -1)
-                B = modes.reshape(-1, 6)  # (3 n_c, 6): translations and rotations about the centroid
-                Wt = np.repeat(area[sl], 3)
-                self._rigid.append((sl, B, np.linalg.solve(B.T @ (Wt[:, None] * B), (B * Wt[:, None]).T)))
+        if m.n_capsules == 1:
+            return
+        X = x.numpy().astype(np.float64)  # one host copy for the rigid modes and the edges
+        area = self.area.numpy().astype(np.float64)
+        self._rigid = []
+        for c in range(m.n_capsules):
+            sl = slice(int(m.mesh.capsule_node_start[c]), int(m.mesh.capsule_node_start[c + 1]))
+            r = X[sl] - np.average(X[sl], axis=0, weights=area[sl])
+            modes = np.stack([np.broadcast_to(e, r.shape) for e in np.eye(3)] + [np.cross(e, r) for e in np.eye(3)], -1)
+            B = modes.reshape(-1, 6)  # (3 n_c, 6): translations and rotations about the centroid
+            Wt = np.repeat(area[sl], 3)
+            self._rigid.append((sl, B, np.linalg.solve(B.T @ (Wt[:, None] * B), (B * Wt[:, None]).T)))
         if self.cross is not None:
             self.cross.bvh.update(x)
             t = m.mesh.triangles
-            X = x.numpy().astype(np.float64)
             edge = np.max([np.linalg.norm(X[t[:, (k + 1) % 3]] - X[t[:, k]], axis=1) for k in range(3)], axis=0)
             h = np.array([edge[self._tri_cap == c].max() for c in range(m.n_capsules)])
             # a triangle within reach * h (h <= the capsule's longest edge now) has its nearest point in this box
