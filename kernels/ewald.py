@@ -14,6 +14,15 @@ The lattice is sheared (Lees-Edwards): rows a1 = (Lx, 0, 0), a2 = (dx, Ly, 0), a
 Kernels: `wrap` maps positions into the primary cell (fractional coordinates in [0, 1)); `real_space`
 sums S^R over the sources within the cutoff rc of each target and its images, by HashGrid queries
 (a grid of the run's precision over the wrapped sources), one query per image shift.
+
+The spectral Ewald method's two grid passes (Lindbo & Tornberg 2010, J. Comput. Phys. 229, 8994; the
+parameters are derived in warpcapsule/ewald.py):
+`spread` H(x_g) = sum_j q_j g(x_g - y_j) and `gather` u_i += cell sum_g g(x_i - x_g) U(x_g), with the
+Gaussian window g(r) = (2 pi sigma^2)^(-3/2) exp(-r^2 / (2 sigma^2)) on the uniform grid x_g = (i/M1,
+j/M2, k/M3) A of the sheared cell, truncated to the index box |i - i0| <= p (periodic indices: images
+of the window that overlap are summed). The spread is one thread per source and index row, with
+atomic adds (on a GPU their order, hence the last bits, varies from run to run); the gather is one
+thread per target, in a fixed order.
 """
 
 import functools
@@ -92,7 +101,87 @@ def build(scalar):
         i = wp.tid()
         out[i] = out[i] + s * a[i]
 
-    return SimpleNamespace(wrap=wrap, real_space=real_space, add_scaled=add_scaled, real_part=real_part)
+    @wp.func
+    def window_offset(f: vec3, m: wp.vec3i):
+        """The lowest index of the window box around fractional position f (per axis, before wrapping)."""
+        return wp.vec3i(int(wp.floor(f[0] * scalar(m[0]))), int(wp.floor(f[1] * scalar(m[1]))),
+                        int(wp.floor(f[2] * scalar(m[2]))))
+
+    @wp.kernel(module="unique")
+    def spread(fs: wp.array(dtype=vec3), q: wp.array(dtype=vec3), a: mat33, m: wp.vec3i, p: wp.vec3i,
+               inv_2s2: scalar, norm: scalar, e3: wp.array(dtype=scalar), h: wp.array4d(dtype=scalar)):
+        """h[c, i, j, k] += q_c norm exp(-|x_g - y|^2 inv_2s2) over the window box of source j; thread
+        (j, row) takes one index i of the box. The lattice's third vector is (0, 0, Lz) and the others
+        have no z part (warpcapsule.ewald.Lattice), so with z = zc + tau dz along a column (zc in (-dz, 0] the
+        offset of the source's own grid plane, tau in [-p_z, p_z]) the window factors as
+        exp(-c(|x_xy|^2 + zc^2)) exp(-2 c zc dz)^tau e3[tau + p_z], e3 = exp(-c tau^2 dz^2) a table (fast
+        Gaussian gridding: one exp per column; the power's rounding grows as |tau|, and every factor
+        stays within exp(+-2 c dz^2 p_z) or the window's own range, so fp32 neither overflows nor
+        underflows to inf * 0)."""
+        j, row = wp.tid()
+        a0, a1 = a[0], a[1]
+        lz = a[2][2]
+        f = fs[j]
+        base = window_offset(f, m)
+        i = base[0] - p[0] + row
+        qj = q[j]
+        di = scalar(i) / scalar(m[0]) - f[0]
+        ii = ((i % m[0]) + m[0]) % m[0]
+        dz = lz / scalar(m[2])
+        k0 = base[2] - p[2]
+        zc = (scalar(base[2]) / scalar(m[2]) - f[2]) * lz
+        e2 = wp.exp(-scalar(2.0) * inv_2s2 * zc * dz)
+        pw0 = wp.exp(scalar(2.0) * inv_2s2 * zc * dz * scalar(p[2]))  # e2^(-p_z)
+        for jj in range(base[1] - p[1], base[1] + p[1] + 1):
+            dj = scalar(jj) / scalar(m[1]) - f[1]
+            jw = ((jj % m[1]) + m[1]) % m[1]
+            x = di * a0 + dj * a1  # s A in the xy plane
+            e1 = norm * wp.exp(-(wp.dot(x, x) + zc * zc) * inv_2s2)
+            pw = pw0
+            for t in range(2 * p[2] + 1):
+                kk = k0 + t
+                kw = ((kk % m[2]) + m[2]) % m[2]
+                g = e1 * pw * e3[t]
+                wp.atomic_add(h, 0, ii, jw, kw, g * qj[0])
+                wp.atomic_add(h, 1, ii, jw, kw, g * qj[1])
+                wp.atomic_add(h, 2, ii, jw, kw, g * qj[2])
+                pw = pw * e2
+
+    @wp.kernel(module="unique")
+    def gather(ft: wp.array(dtype=vec3), a: mat33, m: wp.vec3i, p: wp.vec3i, inv_2s2: scalar, norm: scalar,
+               e3: wp.array(dtype=scalar), u_grid: wp.array4d(dtype=scalar), out: wp.array(dtype=vec3)):
+        """out[i] += norm sum_g exp(-|x_i - x_g|^2 inv_2s2) u_grid[:, g] over the window box of target i
+        (the window factored as in `spread`)."""
+        t_ = wp.tid()
+        a0, a1 = a[0], a[1]
+        lz = a[2][2]
+        f = ft[t_]
+        base = window_offset(f, m)
+        dz = lz / scalar(m[2])
+        k0 = base[2] - p[2]
+        zc = (scalar(base[2]) / scalar(m[2]) - f[2]) * lz
+        e2 = wp.exp(-scalar(2.0) * inv_2s2 * zc * dz)
+        pw0 = wp.exp(scalar(2.0) * inv_2s2 * zc * dz * scalar(p[2]))
+        acc = vec3(zero, zero, zero)
+        for i in range(base[0] - p[0], base[0] + p[0] + 1):
+            di = scalar(i) / scalar(m[0]) - f[0]
+            ii = ((i % m[0]) + m[0]) % m[0]
+            for jj in range(base[1] - p[1], base[1] + p[1] + 1):
+                dj = scalar(jj) / scalar(m[1]) - f[1]
+                jw = ((jj % m[1]) + m[1]) % m[1]
+                x = di * a0 + dj * a1
+                e1 = wp.exp(-(wp.dot(x, x) + zc * zc) * inv_2s2)
+                pw = pw0
+                for t in range(2 * p[2] + 1):
+                    kk = k0 + t
+                    kw = ((kk % m[2]) + m[2]) % m[2]
+                    g = e1 * pw * e3[t]
+                    acc += g * vec3(u_grid[0, ii, jw, kw], u_grid[1, ii, jw, kw], u_grid[2, ii, jw, kw])
+                    pw = pw * e2
+        out[t_] = out[t_] + norm * acc
+
+    return SimpleNamespace(wrap=wrap, real_space=real_space, add_scaled=add_scaled, real_part=real_part,
+                           spread=spread, gather=gather)
 
 
 def launch_wrap(k, x, a_inv, a, frac, y):
@@ -108,3 +197,15 @@ def launch_real_space(k, grid, xt, ft, ys, q, shifts, shift_n, widths, xi, rc, u
 def launch_add_scaled(k, a, s, out):
     """out += s a."""
     wp.launch(k.add_scaled, dim=out.shape[0], device=out.device, inputs=[a, s], outputs=[out])
+
+
+def launch_spread(k, fs, q, a, m, p, inv_2s2, norm, e3, h):
+    """h (zeroed by the caller) += the windows of the sources; m, p: wp.vec3i grid size and half-width;
+    e3: the window's z table exp(-c tau^2 dz^2), tau = -p_z..p_z."""
+    wp.launch(k.spread, dim=(fs.shape[0], 2 * p[0] + 1), device=fs.device,
+              inputs=[fs, q, a, m, p, inv_2s2, norm, e3], outputs=[h])
+
+
+def launch_gather(k, ft, a, m, p, inv_2s2, norm, e3, u_grid, out, pool=None):
+    """out += the windowed grid field at the targets (pool: CPU threads, each a block of targets)."""
+    common.launch_split(k.gather, ft.shape[0], [ft, a, m, p, inv_2s2, norm, e3, u_grid], [out], {0, 8}, pool, ft.device)

@@ -7,8 +7,8 @@ beside the free-space all-pairs kernel, side by side in one run on one device.
 N random point sources of zero net force at a fixed density (--density per a^3, so the box grows as
 (N / density)^(1/3), as a suspension of more capsules at one volume fraction does), as many targets;
 for each tolerance the wall time of one evaluation (median of --repeat, after a warm-up that compiles),
-split into the real-space kernel and the Fourier part (FINUFFT, host), and its error against the same
-sum at tolerance 1e-13 (largest over targets, relative to the largest velocity; up to --error-max
+split into the real-space kernel and the Fourier part (each of --fourier: FINUFFT on the host, or the
+spectral Ewald gridding and FFT on the device), and its error against the same sum at tolerance 1e-13 (largest over targets, relative to the largest velocity; up to --error-max
 sources). The all-pairs column times kernels/far_field.py's direct loop (or tiled on a GPU) on the
 same points (the free-space sum: the cost to beat, not the same quantity). Writes ewald_cost.md/.csv
 with the growth exponent of each column (a least-squares fit of log time on log N).
@@ -50,6 +50,7 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--error-max", type=int, default=20000, help="largest N whose error is measured")
     ap.add_argument("--all-pairs-max", type=int, default=70000, help="largest N the all-pairs kernel is timed at")
+    ap.add_argument("--fourier", default="finufft,spectral", help="Fourier parts side by side (warpcapsule.ewald.FOURIER)")
     ap.add_argument("--out", default="ewald_cost")
     a = ap.parse_args(argv)
     dev = a.device
@@ -57,6 +58,7 @@ def main(argv=None):
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     k_ff = kff.build(wp.float64)
+    fouriers = a.fourier.split(",")
     rows = []
     for N in (int(v) for v in a.sizes.split(",")):
         rng = np.random.default_rng(N)
@@ -69,41 +71,43 @@ def main(argv=None):
         u = wp.zeros(N, dtype=wp.vec3d, device=dev)
         ref = None
         if N <= a.error_max:  # the targets are the sources: compare S_per's smooth part (less each self term)
-            e = Ewald(dev, wp.float64, N, N, box, tol=1e-13)
+            e = Ewald(dev, wp.float64, N, N, box, tol=1e-13, fourier=fouriers[0])
             e.evaluate(X, X, Q, u)
             ref = u.numpy() - e.self_term() * q
         t_ap = timed(lambda: kff.launch_all_pairs(k_ff, X, X, Q, u), 1 if N > 20000 else a.repeat, dev) \
             if N <= a.all_pairs_max else float("nan")
-        for tol in (float(v) for v in a.tols.split(",")):
-            e = Ewald(dev, wp.float64, N, N, box, tol=tol)
+        for tol, fourier in ((float(v), f) for v in a.tols.split(",") for f in fouriers):
+            e = Ewald(dev, wp.float64, N, N, box, tol=tol, fourier=fourier)
             t_real = timed(lambda: e.real_space(X, X, Q, u), a.repeat, dev)
-            t_four = timed(lambda: e.fourier(Q), a.repeat, dev)
+            t_four = timed((lambda: e.fourier(Q)) if fourier == "finufft" else (lambda: e.spectral(Q, u)), a.repeat, dev)
             t_all = timed(lambda: e.evaluate(X, X, Q, u), a.repeat, dev)
             err = (float(np.abs(u.numpy() - e.self_term() * q - ref).max() / np.abs(ref).max()) if ref is not None
                    else float("nan"))
-            row = dict(N=N, box=round(L, 3), tol=tol, rc=round(e.rc, 3), xi=round(e.xi, 3),
-                       modes="x".join(map(str, e.n_modes)), pairs_per_target=round(float(e.count.numpy().mean()), 1),
+            grid = e.n_modes if fourier == "finufft" else e.grid_m
+            row = dict(N=N, box=round(L, 3), tol=tol, fourier=fourier, rc=round(e.rc, 3), xi=round(e.xi, 3),
+                       modes="x".join(map(str, grid)), pairs_per_target=round(float(e.count.numpy().mean()), 1),
                        error=err, t_real_ms=1e3 * t_real, t_fourier_ms=1e3 * t_four, t_ewald_ms=1e3 * t_all,
                        t_all_pairs_ms=1e3 * t_ap, device=dev)
             rows.append(row)
             print(row, flush=True)
     write_csv(out / "ewald_cost.csv", rows)
     lines = [f"# Periodic Stokeslet by Ewald sums: cost and error against N ({dev}, fp64, {a.density:g} sources per a^3)", "",
-             "| N | box (a) | tol | rc | modes | pairs / target | error | real ms | Fourier ms | Ewald ms | all-pairs ms |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "| N | box (a) | tol | Fourier part | rc | modes (FINUFFT) or grid (spectral) | pairs / target | error | real ms "
+             "| Fourier ms | Ewald ms | all-pairs ms |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:
-        lines.append(f"| {r['N']} | {r['box']} | {r['tol']:g} | {r['rc']} | {r['modes']} | {r['pairs_per_target']} | "
+        lines.append(f"| {r['N']} | {r['box']} | {r['tol']:g} | {r['fourier']} | {r['rc']} | {r['modes']} | {r['pairs_per_target']} | "
                      f"{r['error']:.2e} | {r['t_real_ms']:.1f} | {r['t_fourier_ms']:.1f} | {r['t_ewald_ms']:.1f} | "
                      f"{r['t_all_pairs_ms']:.1f} |")
     lines.append("")
-    for tol in sorted({r["tol"] for r in rows}):
-        sel = [r for r in rows if r["tol"] == tol]
+    for tol, fourier in sorted({(r["tol"], r["fourier"]) for r in rows}):
+        sel = [r for r in rows if r["tol"] == tol and r["fourier"] == fourier]
         if len(sel) > 1:
             n = np.log([r["N"] for r in sel])
             slope = np.polyfit(n, np.log([r["t_ewald_ms"] for r in sel]), 1)[0]
-            lines.append(f"Growth exponent of the Ewald sum at tol {tol:g}: {slope:.2f} (N^p fit over N = "
+            lines.append(f"Growth exponent of the Ewald sum at tol {tol:g} ({fourier}): {slope:.2f} (N^p fit over N = "
                          f"{sel[0]['N']}-{sel[-1]['N']}).")
-    ap_rows = [r for r in rows if r["tol"] == rows[0]["tol"] and np.isfinite(r["t_all_pairs_ms"])]
+    ap_rows = [r for r in rows if r["tol"] == rows[0]["tol"] and r["fourier"] == fouriers[0] and np.isfinite(r["t_all_pairs_ms"])]
     if len(ap_rows) > 1:
         slope = np.polyfit(np.log([r["N"] for r in ap_rows]), np.log([r["t_all_pairs_ms"] for r in ap_rows]), 1)[0]
         lines.append(f"Growth exponent of the all-pairs kernel: {slope:.2f}.")

@@ -2,7 +2,8 @@
 Hasimoto's constant for a cubic lattice of point forces, the sum against an independent dense
 evaluation (direct image sum of the real-space part, direct sum over wave vectors), its independence
 of the splitting parameter, the sheared lattice's periodicity in the strain, and the mobility of a
-sphere in a cubic array (Hasimoto 1959; Zick & Homsy 1982)."""
+sphere in a cubic array (Hasimoto 1959; Zick & Homsy 1982); each sum test for both Fourier parts
+(FINUFFT on the host, and the spectral Ewald gridding on the device)."""
 
 import math
 
@@ -23,6 +24,8 @@ def arr(v, device):
 
 
 def ewald_sum(xt, xs, q, box, device, strain=0.0, **kw):
+    if kw.get("fourier") == "spectral" and wp.get_device(device).is_cuda:
+        pytest.importorskip("torch")  # the spectral FFT on a GPU
     e = Ewald(device, wp.float64, len(xt), len(xs), box, strain=strain, **kw)
     out = wp.zeros(len(xt), dtype=wp.vec3d, device=device)
     e.evaluate(arr(xt, device), arr(xs, device), arr(q, device), out)
@@ -57,19 +60,24 @@ def dense_reference(xt, xs, q, lat, xi, n_img=3, n_k=12):
     return u
 
 
-def test_hasimoto_constant(device):
+FOURIERS = pytest.mark.parametrize("fourier", ["finufft", "spectral"])
+
+
+@FOURIERS
+def test_hasimoto_constant(device, fourier):
     """One point force per cubic cell of side L: the images' velocity at the force is
     -(4/3) 2.837297 / L times it (8 pi mu units), for two cutoffs (two splitting parameters)."""
     for L in (1.0, 3.0):
         for rc in (0.3 * L, 0.5 * L):
             u, e = ewald_sum(np.zeros((1, 3)), np.zeros((1, 3)), np.array([[0.3, -1.0, 0.5]]), (L, L, L), device,
-                             tol=1e-11, rc=rc)
+                             tol=1e-11, rc=rc, fourier=fourier)
             u = u[0] - e.self_term() * np.array([0.3, -1.0, 0.5])
             np.testing.assert_allclose(u, -(4 / 3) * HASIMOTO / L * np.array([0.3, -1.0, 0.5]), rtol=2e-7)
 
 
+@FOURIERS
 @pytest.mark.parametrize("strain", [0.0, 0.37])
-def test_against_dense_sums_and_independent_of_the_split(device, strain):
+def test_against_dense_sums_and_independent_of_the_split(device, strain, fourier):
     """Random sources of zero net force in a sheared box: the kernel's sum (real space by HashGrid,
     Fourier space by NUFFT) against the dense numpy sums, and at two cutoffs against each other."""
     rng = np.random.default_rng(3)
@@ -79,8 +87,9 @@ def test_against_dense_sums_and_independent_of_the_split(device, strain):
     q = rng.normal(size=(40, 3))
     q -= q.mean(0)
     xt = np.concatenate([rng.uniform(-1.0, 3.0, (30, 3)), xs[:5]])
-    u1, e1 = ewald_sum(xt, xs, q, box, device, strain=strain, tol=1e-12, rc=0.6)
-    u2, e2 = ewald_sum(xt, xs, q, box, device, strain=strain, tol=1e-12, rc=0.78)
+    u1, e1 = ewald_sum(xt, xs, q, box, device, strain=strain, tol=1e-12, rc=0.6, fourier=fourier)
+    u2, e2 = ewald_sum(xt, xs, q, box, device, strain=strain, tol=1e-12, rc=0.78, fourier=fourier)
+    assert e1.fourier_method == fourier
     assert e1.count.numpy().sum() > 0 and e1.shifts.shape[0] >= 27
     u1[30:] -= e1.self_term() * q[:5]  # the targets on sources: the smooth part of S_per there
     u2[30:] -= e2.self_term() * q[:5]
@@ -89,7 +98,8 @@ def test_against_dense_sums_and_independent_of_the_split(device, strain):
     np.testing.assert_allclose(u1, ref, atol=1e-9 * np.abs(ref).max())
 
 
-def test_sheared_lattice_is_periodic_in_the_strain(device):
+@FOURIERS
+def test_sheared_lattice_is_periodic_in_the_strain(device, fourier):
     """The lattice at strain gamma + Lx / Ly is the lattice at gamma; at gamma = 0 the unsheared one."""
     rng = np.random.default_rng(5)
     box = (2.0, 1.5, 1.7)
@@ -97,17 +107,20 @@ def test_sheared_lattice_is_periodic_in_the_strain(device):
     q = rng.normal(size=(25, 3))
     q -= q.mean(0)
     g = 0.3
-    a, _ = ewald_sum(xt, xs, q, box, device, strain=g, tol=1e-11, rc=0.7)
-    b, _ = ewald_sum(xt, xs, q, box, device, strain=g + box[0] / box[1], tol=1e-11, rc=0.7)
-    c, _ = ewald_sum(xt, xs, q, box, device, strain=g - 2 * box[0] / box[1], tol=1e-11, rc=0.7)
+    a, _ = ewald_sum(xt, xs, q, box, device, strain=g, tol=1e-11, rc=0.7, fourier=fourier)
+    b, _ = ewald_sum(xt, xs, q, box, device, strain=g + box[0] / box[1], tol=1e-11, rc=0.7, fourier=fourier)
+    c, _ = ewald_sum(xt, xs, q, box, device, strain=g - 2 * box[0] / box[1], tol=1e-11, rc=0.7, fourier=fourier)
     np.testing.assert_allclose(b, a, atol=1e-10 * np.abs(a).max())
     np.testing.assert_allclose(c, a, atol=1e-10 * np.abs(a).max())
     assert abs(Lattice.at_strain(box, g + box[0] / box[1]).offset - g * box[1]) < 1e-12
     assert Lattice.at_strain(box, 0.0).offset == 0.0
 
 
-def test_tolerance_sets_the_error(device):
-    """The error against a tight reference falls with the tolerance, and stays near it."""
+@FOURIERS
+def test_tolerance_sets_the_error(device, fourier):
+    """The error against a tight reference falls with the tolerance, and stays near it. Measured on the
+    CPU (fp64), FINUFFT / spectral: 2.7e-5 / 3.1e-5 at 1e-4, 5.7e-7 / 5.6e-7 at 1e-6, 3.55e-9 / 3.57e-9
+    at 1e-8 (the split's truncation, nearly the same in both)."""
     rng = np.random.default_rng(11)
     box = (2.0, 2.0, 2.0)
     xs, xt = rng.uniform(0, 2, (60, 3)), rng.uniform(0, 2, (40, 3))
@@ -115,9 +128,9 @@ def test_tolerance_sets_the_error(device):
     q -= q.mean(0)
     ref, _ = ewald_sum(xt, xs, q, box, device, tol=1e-13, rc=0.9)
     for tol in (1e-4, 1e-6, 1e-8):
-        u, _ = ewald_sum(xt, xs, q, box, device, tol=tol, rc=0.5)
+        u, _ = ewald_sum(xt, xs, q, box, device, tol=tol, rc=0.5, fourier=fourier)
         err = np.abs(u - ref).max() / np.abs(ref).max()
-        assert err < 30 * tol, (tol, err)
+        assert err < 3 * tol, (tol, err)
 
 
 def periodic_scene(L, s=3, **sections):
@@ -177,6 +190,21 @@ def test_periodic_sum_is_translation_invariant():
             np.testing.assert_allclose(u, ref, atol=1e-9 * np.abs(ref).max())
 
 
+def test_spectral_fourier_part_in_a_scene():
+    """domain.ewald_fourier = "spectral" gives a capsule's velocities as FINUFFT does, to the tolerance."""
+    from warpcapsule import model as mdl
+
+    us = {}
+    for fourier in ("finufft", "spectral"):
+        m = mdl.Model.from_scene(periodic_scene(6.0, s=2, domain={"ewald_fourier": fourier, "ewald_tol": 1e-9}))
+        v = m.velocity()
+        assert v.far.ewald.fourier_method == fourier
+        y = m.X
+        dens = np.stack([1 + 0.5 * y[:, 2], 0.3 * y[:, 0], -y[:, 1]], 1)
+        us[fourier] = v.single_layer(m.vectors(m.X), dens)
+    np.testing.assert_allclose(us["spectral"], us["finufft"], atol=1e-8 * np.abs(us["finufft"]).max())
+
+
 def test_periodic_scene_checks():
     from warpcapsule import scene as sc
     from warpcapsule.errors import SceneError
@@ -193,8 +221,84 @@ def test_periodic_scene_checks():
         sc.from_dict({"domain": {"type": "periodic", "box": [8, 0, 8]}})
     with pytest.raises(SceneError, match="domain.type"):
         sc.from_dict({"domain": {"type": "lattice"}})
+    with pytest.raises(SceneError, match="domain.ewald_fourier.*spectral"):
+        sc.from_dict({"domain": {"type": "periodic", "ewald_fourier": "fft"}})
     with pytest.raises(SceneError, match="spans"):
         Model.from_scene(periodic_scene([8.0, 1.9, 8.0]))
+
+
+def test_spectral_gridding_error_against_finufft(device):
+    """At the same tolerance and cutoff the two Fourier parts differ by the gridding's own error alone
+    (the split's truncation is common): within tol, at strains 0 and near the Lees-Edwards limit."""
+    rng = np.random.default_rng(2)
+    box = (2.0, 1.6, 1.8)
+    xs, xt = rng.uniform(-1.0, 3.0, (50, 3)), rng.uniform(0, 2, (30, 3))
+    q = rng.normal(size=(50, 3))
+    q -= q.mean(0)
+    for strain in (0.0, 0.62):  # offset 0.99 of Lx / 2 = 1
+        for tol in (1e-4, 1e-7, 1e-10):
+            a, _ = ewald_sum(xt, xs, q, box, device, strain=strain, tol=tol, rc=0.6, fourier="finufft")
+            b, _ = ewald_sum(xt, xs, q, box, device, strain=strain, tol=tol, rc=0.6, fourier="spectral")
+            np.testing.assert_allclose(b, a, atol=tol * np.abs(a).max())
+
+
+@FOURIERS
+def test_near_the_lees_edwards_limit_against_dense_sums(device, fourier):
+    """At an offset of 0.99 Lx / 2 (the most sheared lattice the reduction keeps) against the dense sums
+    (with more images and wave vectors than at small strain)."""
+    rng = np.random.default_rng(8)
+    box = (2.0, 1.6, 1.8)
+    strain = 0.99 * box[0] / 2 / box[1]
+    lat = Lattice.at_strain(box, strain)
+    xs, xt = rng.uniform(0, 2, (20, 3)), rng.uniform(0, 2, (15, 3))
+    q = rng.normal(size=(20, 3))
+    q -= q.mean(0)
+    u, _ = ewald_sum(xt, xs, q, box, device, strain=strain, tol=1e-12, rc=0.6, fourier=fourier)
+    ref = dense_reference(xt, xs, q, lat, xi=1.8, n_img=5, n_k=16)
+    np.testing.assert_allclose(u, ref, atol=1e-10 * np.abs(ref).max())
+
+
+@FOURIERS
+def test_fp32_error(device, fourier):
+    """fp32 (tol 1e-6) against the fp64 sum at 1e-12: measured on the CPU 2.3e-6 (FINUFFT, fp64 on the
+    host) and 2.0e-6 (spectral, every pass in fp32)."""
+    if fourier == "spectral" and wp.get_device(device).is_cuda:
+        pytest.importorskip("torch")
+    rng = np.random.default_rng(3)
+    box = (2.0, 1.6, 1.8)
+    xs, xt = rng.uniform(-1.0, 3.0, (100, 3)), rng.uniform(0, 2, (50, 3))
+    q = rng.normal(size=(100, 3))
+    q -= q.mean(0)
+    ref, _ = ewald_sum(xt, xs, q, box, device, strain=0.3, tol=1e-12)
+    e = Ewald(device, wp.float32, len(xt), len(xs), box, strain=0.3, tol=1e-6, fourier=fourier)
+    out = wp.zeros(len(xt), dtype=wp.vec3f, device=device)
+    e.evaluate(*(wp.array(v, dtype=wp.vec3f, device=device) for v in (xt, xs, q)), out)
+    err = np.abs(out.numpy() - ref).max() / np.abs(ref).max()
+    assert err < 5e-6, err
+
+
+def test_spectral_parameters_and_choice(monkeypatch):
+    """The spectral grid resolves every mode |k| <= k_max at any strain, its alias spacing is >= BETA
+    k_max along each reciprocal vector, the window's box holds its radius at the face distances of the
+    current strain; "auto" is FINUFFT on the CPU; a bad value names the key and the choices."""
+    from warpcapsule import ewald
+    from warpcapsule.errors import SceneError
+
+    box = (3.0, 2.0, 2.5)
+    e = Ewald("cpu", wp.float64, 10, 10, box, tol=1e-8, rc=0.8, fourier="spectral", strain=0.4)
+    for strain in (0.0, 0.4, 0.74):
+        e.set_strain(strain)
+        lat = e.lattice
+        for i in range(3):
+            assert (e.grid_m[i] - 1) // 2 >= e.kmax * np.linalg.norm(lat.A[i]) / (2 * math.pi)
+            assert 2 * math.pi * e.grid_m[i] / box[i] >= ewald.BETA * e.kmax
+            assert (e.p_vec[i] - 1) / e.grid_m[i] * lat.widths[i] >= e.sigma * math.sqrt(-2 * math.log(1e-8))
+    assert ewald.resolve_fourier("auto", "cpu") == "finufft"
+    real = ewald.importlib.util.find_spec  # without FINUFFT the CPU takes the spectral part (SciPy's FFT only)
+    monkeypatch.setattr(ewald.importlib.util, "find_spec", lambda name, *a: None if name == "finufft" else real(name, *a))
+    assert ewald.resolve_fourier("auto", "cpu") == "spectral"
+    with pytest.raises(SceneError, match=r"domain.ewald_fourier = 'fft'.*'auto', 'finufft', 'spectral'"):
+        ewald.resolve_fourier("fft", "cpu")
 
 
 def test_missing_finufft_is_named(monkeypatch):

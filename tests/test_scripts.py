@@ -149,9 +149,20 @@ def test_ewald_cost_script(tmp_path):
 
     ewald_cost.main(["--sizes", "300,600", "--tols", "1e-4,1e-8", "--repeat", "1", "--out", str(tmp_path)])
     rows = list(csv.DictReader(open(tmp_path / "ewald_cost.csv")))
-    assert len(rows) == 4
+    assert len(rows) == 8 and {r["fourier"] for r in rows} == {"finufft", "spectral"}
     for r in rows:
         assert float(r["error"]) < 30 * float(r["tol"])
+
+
+def test_suspension_cost_script(tmp_path):
+    import csv
+
+    import suspension_cost
+
+    suspension_cost.main(["--counts", "2", "--mesh", "geodesic:1", "--steps", "1", "--out", str(tmp_path)])
+    rows = list(csv.DictReader(open(tmp_path / "suspension_cost.csv")))
+    assert [r["fourier"] for r in rows] == ["finufft", "spectral"]
+    assert all(int(r["nodes"]) == 84 and float(r["steps_per_s"]) > 0 for r in rows)
 
 
 def test_lambda_cost_script(tmp_path):

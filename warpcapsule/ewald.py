@@ -18,20 +18,41 @@ S^F(r -> 0) = 4 xi / sqrt(pi) I (the self term of a source on a target). The k =
 zero net force per box (a capsule's membrane load sums to zero), Hasimoto's convention.
 
 Evaluation. Real space: kernels/ewald.py, sources within rc of each target and of its images, by
-HashGrid queries on the device. Fourier space: the non-uniform FFT (FINUFFT, Barnett, Magland & af
-Klinteberg 2019; the optional extra `periodic`) in the lattice's fractional coordinates s (x = s A):
-k . x = 2 pi n . s for k = 2 pi n A^-T, so a type-1 transform gives F(n) = sum_j q_j exp(-2 pi i n . s_j)
-on a box of integer n, each mode is multiplied by S^F(k(n)) / V, and a type-2 transform evaluates the
-sum at the targets. One tolerance sets everything: xi = sqrt(-ln tol) / rc, the Fourier cutoff
-k_max = 2 xi sqrt(-ln tol) (both truncation errors ~ tol), |n_i| <= k_max |a_i| / (2 pi), and the
-NUFFT's own tolerance.
+HashGrid queries on the device. Fourier space, `fourier = "finufft"`: the non-uniform FFT (FINUFFT,
+Barnett, Magland & af Klinteberg 2019; the optional extra `periodic`; on the host) in the lattice's
+fractional coordinates s (x = s A): k . x = 2 pi n . s for k = 2 pi n A^-T, so a type-1 transform gives
+F(n) = sum_j q_j exp(-2 pi i n . s_j) on a box of integer n, each mode is multiplied by S^F(k(n)) / V,
+and a type-2 transform evaluates the sum at the targets. One tolerance sets everything:
+xi = sqrt(-ln tol) / rc, the Fourier cutoff k_max = 2 xi sqrt(-ln tol) (both truncation errors ~ tol),
+|n_i| <= k_max |a_i| / (2 pi), and the NUFFT's own tolerance.
+
+`fourier = "spectral"`: the spectral Ewald method (Lindbo & Tornberg 2010), every pass on the run's
+device: the sources spread onto a uniform grid of the sheared cell with a Gaussian window
+g(r) = (2 pi sigma^2)^(-3/2) exp(-r^2 / 2 sigma^2) (transform g^(k) = exp(-sigma^2 k^2 / 2)), a real FFT
+(scipy.fft on the CPU, torch.fft, i.e. cuFFT, on a GPU, on Warp's stream without a copy), each mode
+multiplied by V S^F(k) / g^(k)^2 (no V left: the 1 / V of the sum over modes is S^F's, and the
+spread's M/V against the gather's V/M and the inverse FFT's 1/M leave none), the inverse FFT, and the
+same window gathered at the targets times the cell volume V / (M1 M2 M3). Its parameters, from the
+same tolerance (L = -ln tol): sigma^2 = eta / (4 xi^2) with eta = 1/2, so V S^F / g^2 keeps the factor
+exp(-(1 - eta) k^2 / 4 xi^2). An aliased pair of modes k, k + K leaves exp(-((1 - eta/2) k^2 +
+(eta/2)(k + K)^2) / 4 xi^2), at most exp(-eta (2 - eta) K^2 / (16 xi^2)) over k, and this is at most tol
+for |K| >= beta k_max with beta^2 = 4 / (eta (2 - eta)), beta = 2.31. The aliases are K = 2 pi (m1 M1 b1
++ m2 M2 b2 + m3 M3 b3); only b1 = (1/Lx, -dx/(Lx Ly), 0) has an x part and b3 is the only z part, so
+|K| >= 2 pi M1 / Lx for m1 != 0, >= 2 pi M3 / Lz for m3 != 0, and >= 2 pi M2 / Ly otherwise, at any
+strain: M_i >= beta k_max L_i / (2 pi). Also M_i >= 2 k_max |a_i| / (2 pi) + 1 with |a_2| up to
+hypot(Ly, Lx / 2), so every mode |k| <= k_max (|n_i| <= k_max |a_i| / 2 pi) is on the grid at any
+strain; the sizes are fixed. The window is truncated where it falls to tol, at radius sigma sqrt(2 L):
+an index box of half-width p_i = ceil(sigma sqrt(2 L) M_i / w_i) + 1 (w_i the face distances at the
+current strain; recomputed with it).
 """
 
 from __future__ import annotations
 
+import importlib.util
 import math
 
 import numpy as np
+import scipy.fft as sfft
 import warp as wp
 
 from .errors import SceneError
@@ -39,12 +60,46 @@ from .kernels import common
 from .kernels import ewald as kew
 
 
+FOURIER = ("auto", "finufft", "spectral")
+ETA = 0.5  # the spectral Ewald window's share of the Gaussian exp(-k^2 / 4 xi^2): sigma^2 = ETA / (4 xi^2)
+BETA = math.sqrt(4.0 / (ETA * (2.0 - ETA)))  # the grid's alias spacing over k_max (module docstring)
+
+
+def resolve_fourier(fourier: str, device) -> str:
+    """"auto": spectral on a GPU where PyTorch is installed (its FFT; no host round trip), else FINUFFT
+    where it is installed, else spectral (on the CPU it needs only SciPy)."""
+    if fourier not in FOURIER:
+        raise SceneError(f"domain.ewald_fourier = {fourier!r}: must be one of {', '.join(repr(v) for v in FOURIER)}")
+    if fourier != "auto":
+        return fourier
+    cuda = wp.get_device(device).is_cuda
+    if cuda and importlib.util.find_spec("torch") is not None:
+        return "spectral"
+    if importlib.util.find_spec("finufft") is not None:
+        return "finufft"
+    if cuda:
+        raise SceneError('domain.type = "periodic" on a GPU needs PyTorch (domain.ewald_fourier = "spectral", its '
+                         'FFT) or FINUFFT ("finufft", on the host): pip install torch, or pip install '
+                         '"warpcapsule[periodic]"')
+    return "spectral"
+
+
+def _torch():
+    try:
+        import torch
+    except ImportError:
+        raise SceneError('domain.ewald_fourier = "spectral" on a GPU takes its FFT from PyTorch (cuFFT): pip install '
+                         'torch, or domain.ewald_fourier = "finufft" (the host NUFFT)') from None
+    return torch
+
+
 def _finufft():
     try:
         import finufft
     except ImportError:
-        raise SceneError('domain.type = "periodic" needs FINUFFT for the Fourier part of the Ewald sum: '
-                         'pip install "warpcapsule[periodic]" (or pip install finufft)') from None
+        raise SceneError('domain.ewald_fourier = "finufft" needs FINUFFT for the Fourier part of the Ewald sum: '
+                         'pip install "warpcapsule[periodic]" (or pip install finufft), or use '
+                         'domain.ewald_fourier = "spectral" (no extra package on the CPU)') from None
     return finufft
 
 
@@ -94,9 +149,11 @@ class Ewald:
     NEIGHBOURS = 200.0
 
     def __init__(self, device, scalar, n_targets: int, n_sources: int, box, tol: float = 1e-8,
-                 rc: float | None = None, strain: float = 0.0, pool=None):
-        """pool: CPU threads for the real-space launch (warpcapsule/threads.py; FINUFFT threads itself)."""
-        self.finufft = _finufft()
+                 rc: float | None = None, strain: float = 0.0, pool=None, fourier: str = "auto"):
+        """pool: CPU threads for the real-space launch and the gather (warpcapsule/threads.py; FINUFFT and
+        scipy.fft thread themselves). fourier: FOURIER (module docstring)."""
+        self.fourier_method = resolve_fourier(fourier, device)
+        self.finufft = _finufft() if self.fourier_method == "finufft" else None
         self.device, self.scalar, self.pool = device, scalar, pool
         self.T = common.build(scalar).types
         self.k = kew.build(scalar)
@@ -119,7 +176,66 @@ class Ewald:
         except TypeError:  # a Warp whose hash grids are fp32 only
             raise SceneError(f'domain.type = "periodic": this Warp ({wp.config.version}) has no {scalar.__name__} '
                              "HashGrid; upgrade warp-lang (or run --precision fp32)") from None
+        if self.fourier_method == "spectral":
+            self._spectral_init()
         self.set_strain(strain)
+
+    def _spectral_init(self):
+        """Grid sizes and arrays of the spectral Ewald method, allocated once (module docstring)."""
+        Lx, Ly, Lz = self.box
+        # the largest |a_i| over strains (the y vector sheared by up to Lx / 2) and the face distances at zero strain
+        a_max = (Lx, math.hypot(Ly, 0.5 * Lx), Lz)
+        m = []
+        for L, a in zip(self.box, a_max):
+            need = max(BETA * self.kmax * L / (2 * math.pi), 2 * self.kmax * a / (2 * math.pi) + 1)
+            m.append(int(sfft.next_fast_len(int(math.ceil(need)), real=True)))
+        self.grid_m = tuple(m)
+        self.sigma = math.sqrt(ETA) / (2.0 * self.xi)
+        self.window_norm = (2 * math.pi * self.sigma ** 2) ** -1.5
+        self.cell = Lx * Ly * Lz / float(np.prod(m))
+        self.h_grid = wp.zeros((3, *m), dtype=self.scalar, device=self.device)
+        self.u_grid = wp.zeros((3, *m), dtype=self.scalar, device=self.device)
+        self.m_vec = wp.vec3i(*m)
+        self.xp = None
+        half = (3, m[0], m[1], m[2] // 2 + 1)
+        if wp.get_device(self.device).is_cuda:
+            self.torch = torch = _torch()
+            self.xp = torch
+            self.h_t, self.u_t = wp.to_torch(self.h_grid), wp.to_torch(self.u_grid)  # views, no copies
+            # PyTorch's work on the Warp stream of the device (the one current when the sum is built), in order
+            # with the Warp launches, its allocations and frees too
+            self.torch_stream = wp.stream_to_torch(self.device)
+            with torch.cuda.stream(self.torch_stream):
+                self.k_hat = torch.empty(half, dtype=self.h_t.dtype, device=self.h_t.device)
+                self.mult = torch.empty(half[1:], dtype=self.h_t.dtype, device=self.h_t.device)
+        else:
+            dt = np.float64 if self.scalar == wp.float64 else np.float32
+            self.k_hat, self.mult = np.empty(half, dt), np.empty(half[1:], dt)
+
+    def _spectral_multipliers(self, lat):
+        """k_hat (3, M1, M2, M3 // 2 + 1) and the multiplier on the real FFT's half grid at the lattice lat,
+        computed where the FFT runs (NumPy on the CPU, PyTorch on the GPU: no upload each stage), in fp64
+        and stored in the run's precision."""
+        M1, M2, M3 = self.grid_m
+        if self.xp is not None:
+            xp = self.torch
+            kw = dict(device=self.h_t.device, dtype=xp.float64)
+            n = [xp.fft.fftfreq(M1, 1.0 / M1, **kw), xp.fft.fftfreq(M2, 1.0 / M2, **kw), xp.fft.rfftfreq(M3, 1.0 / M3, **kw)]
+        else:
+            xp = np
+            n = [np.fft.fftfreq(M1, 1.0 / M1), np.fft.fftfreq(M2, 1.0 / M2), np.fft.rfftfreq(M3, 1.0 / M3)]
+        B = lat.B
+        k = [2 * math.pi * (n[0][:, None, None] * float(B[0, c]) + n[1][None, :, None] * float(B[1, c])
+                            + n[2][None, None, :] * float(B[2, c])) for c in range(3)]
+        k2 = k[0] ** 2 + k[1] ** 2 + k[2] ** 2
+        zero = k2 == 0
+        k2 = xp.where(zero, 1.0, k2)
+        mult = 8 * math.pi * (1.0 / k2 + 0.25 / self.xi ** 2) * xp.exp(-(1.0 - ETA) * 0.25 * k2 / self.xi ** 2)
+        mult = xp.where(zero | (k2 > self.kmax ** 2), 0.0, mult)
+        rk = 1.0 / xp.sqrt(k2)
+        for c in range(3):  # into the arrays allocated once (a CUDA graph could replay them)
+            self.k_hat[c] = k[c] * rk
+        self.mult[...] = mult
 
     def set_strain(self, strain: float):
         """Shear the lattice to the accumulated strain (Lees-Edwards); precomputes the Fourier multipliers."""
@@ -130,6 +246,19 @@ class Ewald:
         self.widths = self.T.vec3(*lat.widths)
         self.a_mat = self.T.mat33(*lat.A.ravel())
         self.a_inv = self.T.mat33(*lat.A_inv.ravel())
+        if self.fourier_method == "spectral":
+            self.p_vec = wp.vec3i(*[int(math.ceil(self.sigma * math.sqrt(-2.0 * math.log(self.tol)) * M / w)) + 1
+                                    for M, w in zip(self.grid_m, lat.widths)])
+            pz = self.p_vec[2]  # the window's z table (fast Gaussian gridding; kernels/ewald.py)
+            dz = self.box[2] / self.grid_m[2]
+            tau = np.arange(-pz, pz + 1)
+            self.e3 = wp.array(np.exp(-0.5 / self.sigma ** 2 * (tau * dz) ** 2), dtype=self.scalar, device=self.device)
+            if self.xp is not None:  # on Warp's stream: the last evaluation may still read the old values
+                with self.torch.cuda.stream(self.torch_stream):
+                    self._spectral_multipliers(lat)
+            else:
+                self._spectral_multipliers(lat)
+            return
         nmax = [int(math.ceil(self.kmax * np.linalg.norm(a) / (2 * math.pi))) for a in lat.A]
         self.n_modes = tuple(2 * m + 1 for m in nmax)
         n1, n2, n3 = (np.arange(-(N // 2), (N - 1) // 2 + 1) for N in self.n_modes)
@@ -168,9 +297,39 @@ class Ewald:
         u = self.finufft.nufft3d2(ft[0], ft[1], ft[2], np.ascontiguousarray(U), eps=eps, isign=1)
         return np.ascontiguousarray(u.real.T)
 
+    def spectral(self, q, out):
+        """out += the Fourier part at the targets by the spectral Ewald method (frac_* from the last real_space)."""
+        k, sc = self.k, self.scalar
+        inv_2s2 = sc(0.5 / self.sigma ** 2)
+        self.h_grid.zero_()
+        kew.launch_spread(k, self.frac_s, q, self.a_mat, self.m_vec, self.p_vec, inv_2s2, sc(self.window_norm), self.e3,
+                          self.h_grid)
+        axes = (1, 2, 3)
+        if self.xp is not None:
+            torch = self.torch
+            with torch.cuda.stream(self.torch_stream):
+                F = torch.fft.rfftn(self.h_t, dim=axes)
+                kF = (self.k_hat * F).sum(0)
+                for c in range(3):  # F_c <- mult (F_c - k_c (k . F)), in place (F is the largest array)
+                    F[c].sub_(self.k_hat[c] * kF).mul_(self.mult)
+                self.u_t.copy_(torch.fft.irfftn(F, s=self.grid_m, dim=axes))
+        else:
+            workers = self.pool.n if self.pool is not None else 1
+            F = sfft.rfftn(self.h_grid.numpy(), axes=axes, workers=workers)
+            kF = np.einsum("c...,c...->...", self.k_hat, F)
+            for c in range(3):
+                F[c] -= self.k_hat[c] * kF
+                F[c] *= self.mult
+            self.u_grid.numpy()[...] = sfft.irfftn(F, s=self.grid_m, axes=axes, workers=workers)
+        kew.launch_gather(k, self.frac_t, self.a_mat, self.m_vec, self.p_vec, inv_2s2, sc(self.cell * self.window_norm),
+                          self.e3, self.u_grid, out, self.pool)
+
     def evaluate(self, xt, xs, q, out):
         """out = sum_j S_per(x_i - y_j) . q_j (a source on a target contributes its smooth part only)."""
         self.real_space(xt, xs, q, out)
+        if self.fourier_method == "spectral":
+            self.spectral(q, out)
+            return out
         self.u_four.assign(self.fourier(q).astype(np.float64 if self.scalar == wp.float64 else np.float32))
         kew.launch_add_scaled(self.k, self.u_four, self.scalar(1.0), out)
         return out

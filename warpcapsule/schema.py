@@ -218,14 +218,18 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "domain": {
         "type": Key("unbounded", str, 'the fluid: "unbounded" (the seed\'s) or "periodic", a triply periodic box sheared '
-                    "with the flow (Lees-Edwards), the single layer summed by Ewald's method (needs the `periodic` "
-                    "extra, FINUFFT)", ("unbounded", "periodic")),
+                    "with the flow (Lees-Edwards), the single layer summed by Ewald's method (Fourier part: see "
+                    "domain.ewald_fourier)", ("unbounded", "periodic")),
         "box": Key([8.0, 8.0, 8.0], list, "periodic: the box [Lx, Ly, Lz] (units a); y is the gradient direction",
                    check=_box),
         "ewald_tol": Key(1e-8, NUM, "periodic: the Ewald sum's relative truncation error (sets the splitting, the "
                          "cutoff's error and the Fourier grid)", check=_between(1e-14, 1e-2)),
         "ewald_rc": Key("auto", (str, int, float), 'periodic: the real-space cutoff (units a), or "auto" (about 200 '
                         "sources within it, at most half the box's smallest width)", check=_ewald_rc),
+        "ewald_fourier": Key("auto", str, 'periodic: the Fourier part of the Ewald sum: "finufft" (the non-uniform FFT '
+                             'on the host), "spectral" (spectral Ewald: Gaussian gridding on the run\'s device and an '
+                             'FFT there, scipy.fft or torch.fft) or "auto" (spectral on a GPU with PyTorch, else FINUFFT where installed, else spectral)',
+                             ("auto", "finufft", "spectral")),
     },
     "time": {
         "dt": Key("auto", (int, float, str), 'time step k dt, or "auto": adaptive (embedded error estimate, '

@@ -7,7 +7,8 @@ kernels/single_layer.py).
   tiled    shared-memory tiles of sources, the sources split over thread groups when targets are
            few, partial sums added in a fixed order (`build_tiled`): the GPU's
   ewald    domain.type = "periodic": the periodic Stokeslet on the sheared lattice by Ewald's method
-           (warpcapsule/ewald.py: real space by HashGrid on the device, Fourier space by FINUFFT)
+           (warpcapsule/ewald.py: real space by HashGrid on the device, Fourier space by FINUFFT on the
+           host or spectral Ewald gridding on the device, domain.ewald_fourier)
   ("auto": ewald in a periodic box; else tiled on a GPU, direct on the CPU.)
 
 Both first gather one source per unique edge of the quadrature triangles (`edge_sources`: position
@@ -127,7 +128,7 @@ class EwaldFarField(_FarField):
             raise ValueError('the ewald far field is the periodic box\'s: domain.type = "periodic"')
         rc = None if d.ewald_rc == "auto" else float(d.ewald_rc)
         self.ewald = Ewald(model.device, model.scalar, model.n_nodes, self.n_src, d.box, tol=d.ewald_tol, rc=rc,
-                           pool=model.pool)
+                           pool=model.pool, fourier=d.ewald_fourier)
         self.strain = 0.0
 
     def set_time(self, t: float):
