@@ -109,7 +109,8 @@ def build(scalar):
 
     @wp.kernel(module="unique")
     def spread(fs: wp.array(dtype=vec3), q: wp.array(dtype=vec3), a: mat33, m: wp.vec3i, p: wp.vec3i,
-               inv_2s2: scalar, norm: scalar, e3: wp.array(dtype=scalar), h: wp.array4d(dtype=scalar)):
+               inv_2s2: scalar, norm: scalar, e3: wp.array(dtype=scalar), lo: int, hi: int,
+               h: wp.array4d(dtype=scalar)):
         """h[c, i, j, k] += q_c norm exp(-|x_g - y|^2 inv_2s2) over the window box of source j; thread
         (j, row) takes one index i of the box. The lattice's third vector is (0, 0, Lz) and the others
         have no z part (warpcapsule.ewald.Lattice), so with z = zc + tau dz along a column (zc in (-dz, 0] the
@@ -117,7 +118,8 @@ def build(scalar):
         exp(-c(|x_xy|^2 + zc^2)) exp(-2 c zc dz)^tau e3[tau + p_z], e3 = exp(-c tau^2 dz^2) a table (fast
         Gaussian gridding: one exp per column; the power's rounding grows as |tau|, and every factor
         stays within exp(+-2 c dz^2 p_z) or the window's own range, so fp32 neither overflows nor
-        underflows to inf * 0)."""
+        underflows to inf * 0). Only grid planes lo <= i < hi are written (a CPU thread's slab: each
+        grid point then receives its sources in source order, as in one launch)."""
         j, row = wp.tid()
         a0, a1 = a[0], a[1]
         lz = a[2][2]
@@ -127,6 +129,8 @@ def build(scalar):
         qj = q[j]
         di = scalar(i) / scalar(m[0]) - f[0]
         ii = ((i % m[0]) + m[0]) % m[0]
+        if ii < lo or ii >= hi:
+            return
         dz = lz / scalar(m[2])
         k0 = base[2] - p[2]
         zc = (scalar(base[2]) / scalar(m[2]) - f[2]) * lz
@@ -199,11 +203,18 @@ def launch_add_scaled(k, a, s, out):
     wp.launch(k.add_scaled, dim=out.shape[0], device=out.device, inputs=[a, s], outputs=[out])
 
 
-def launch_spread(k, fs, q, a, m, p, inv_2s2, norm, e3, h):
+def launch_spread(k, fs, q, a, m, p, inv_2s2, norm, e3, h, pool=None):
     """h (zeroed by the caller) += the windows of the sources; m, p: wp.vec3i grid size and half-width;
-    e3: the window's z table exp(-c tau^2 dz^2), tau = -p_z..p_z."""
-    wp.launch(k.spread, dim=(fs.shape[0], 2 * p[0] + 1), device=fs.device,
-              inputs=[fs, q, a, m, p, inv_2s2, norm, e3], outputs=[h])
+    e3: the window's z table exp(-c tau^2 dz^2), tau = -p_z..p_z. pool: CPU threads (warpcapsule.threads),
+    each writing one slab of grid planes i, so the sums are those of one thread to the bit."""
+    dim = (fs.shape[0], 2 * p[0] + 1)
+    if pool is None or pool.n < 2 or m[0] < 2 * pool.n:
+        wp.launch(k.spread, dim=dim, device=fs.device, inputs=[fs, q, a, m, p, inv_2s2, norm, e3, 0, m[0]], outputs=[h])
+        return
+    cuts = [m[0] * c // pool.n for c in range(pool.n + 1)]
+    pool.map(lambda c: wp.launch(k.spread, dim=dim, device=fs.device,
+                                 inputs=[fs, q, a, m, p, inv_2s2, norm, e3, cuts[c], cuts[c + 1]], outputs=[h]),
+             range(pool.n))
 
 
 def launch_gather(k, ft, a, m, p, inv_2s2, norm, e3, u_grid, out, pool=None):

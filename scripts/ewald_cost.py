@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import warp as wp
 
+from warpcapsule import threads
 from warpcapsule.ewald import Ewald
 from warpcapsule.kernels import far_field as kff
 
@@ -51,6 +52,7 @@ def main(argv=None):
     ap.add_argument("--error-max", type=int, default=20000, help="largest N whose error is measured")
     ap.add_argument("--all-pairs-max", type=int, default=70000, help="largest N the all-pairs kernel is timed at")
     ap.add_argument("--fourier", default="finufft,spectral", help="Fourier parts side by side (warpcapsule.ewald.FOURIER)")
+    ap.add_argument("--threads", type=int, default=0, help="CPU threads of the Warp launches (numerics.threads; 0: all)")
     ap.add_argument("--out", default="ewald_cost")
     a = ap.parse_args(argv)
     dev = a.device
@@ -59,6 +61,7 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     k_ff = kff.build(wp.float64)
     fouriers = a.fourier.split(",")
+    pool = threads.pool_for(a.threads, wp.get_device(dev))
     rows = []
     for N in (int(v) for v in a.sizes.split(",")):
         rng = np.random.default_rng(N)
@@ -71,13 +74,13 @@ def main(argv=None):
         u = wp.zeros(N, dtype=wp.vec3d, device=dev)
         ref = None
         if N <= a.error_max:  # the targets are the sources: compare S_per's smooth part (less each self term)
-            e = Ewald(dev, wp.float64, N, N, box, tol=1e-13, fourier=fouriers[0])
+            e = Ewald(dev, wp.float64, N, N, box, tol=1e-13, fourier=fouriers[0], pool=pool)
             e.evaluate(X, X, Q, u)
             ref = u.numpy() - e.self_term() * q
-        t_ap = timed(lambda: kff.launch_all_pairs(k_ff, X, X, Q, u), 1 if N > 20000 else a.repeat, dev) \
+        t_ap = timed(lambda: kff.launch_all_pairs(k_ff, X, X, Q, u, pool), 1 if N > 20000 else a.repeat, dev) \
             if N <= a.all_pairs_max else float("nan")
         for tol, fourier in ((float(v), f) for v in a.tols.split(",") for f in fouriers):
-            e = Ewald(dev, wp.float64, N, N, box, tol=tol, fourier=fourier)
+            e = Ewald(dev, wp.float64, N, N, box, tol=tol, fourier=fourier, pool=pool)
             t_real = timed(lambda: e.real_space(X, X, Q, u), a.repeat, dev)
             t_four = timed((lambda: e.fourier(Q)) if fourier == "finufft" else (lambda: e.spectral(Q, u)), a.repeat, dev)
             t_all = timed(lambda: e.evaluate(X, X, Q, u), a.repeat, dev)
@@ -91,7 +94,9 @@ def main(argv=None):
             rows.append(row)
             print(row, flush=True)
     write_csv(out / "ewald_cost.csv", rows)
-    lines = [f"# Periodic Stokeslet by Ewald sums: cost and error against N ({dev}, fp64, {a.density:g} sources per a^3)", "",
+    nthr = pool.n if pool is not None else 1
+    lines = [f"# Periodic Stokeslet by Ewald sums: cost and error against N ({dev}, fp64, {a.density:g} sources per a^3"
+             + (f", {nthr} CPU threads" if not wp.get_device(dev).is_cuda else "") + ")", "",
              "| N | box (a) | tol | Fourier part | rc | modes (FINUFFT) or grid (spectral) | pairs / target | error | real ms "
              "| Fourier ms | Ewald ms | all-pairs ms |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]

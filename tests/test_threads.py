@@ -93,3 +93,23 @@ def test_the_periodic_real_space_on_threads_gives_the_bits_of_one():
         out.append((u.numpy(), ew.count.numpy()))
     np.testing.assert_array_equal(out[0][0], out[1][0])
     np.testing.assert_array_equal(out[0][1], out[1][1])
+
+
+def test_the_spectral_fourier_part_on_threads_gives_the_bits_of_one():
+    """The spectral Ewald sum (spread by grid slabs, FFT, gather by target blocks) on 3 threads: the
+    same bits as on one."""
+    from warpcapsule.ewald import Ewald
+
+    rng = np.random.default_rng(4)
+    n = 400
+    xs = rng.uniform(0, 5, (n, 3))
+    q = rng.standard_normal((n, 3))
+    q -= q.mean(axis=0)
+    out = []
+    for pool in (None, threads.pool_for(3, wp.get_device("cpu"))):
+        ew = Ewald("cpu", wp.float64, n, n, (5.0, 4.0, 4.5), tol=1e-6, pool=pool, fourier="spectral", strain=0.3)
+        x = wp.array(xs, dtype=wp.vec3d)
+        u = wp.zeros(n, dtype=wp.vec3d)
+        ew.evaluate(x, x, wp.array(q, dtype=wp.vec3d), u)
+        out.append(u.numpy())
+    np.testing.assert_array_equal(out[0], out[1])

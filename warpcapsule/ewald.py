@@ -150,8 +150,8 @@ class Ewald:
 
     def __init__(self, device, scalar, n_targets: int, n_sources: int, box, tol: float = 1e-8,
                  rc: float | None = None, strain: float = 0.0, pool=None, fourier: str = "auto"):
-        """pool: CPU threads for the real-space launch and the gather (warpcapsule/threads.py; FINUFFT and
-        scipy.fft thread themselves). fourier: FOURIER (module docstring)."""
+        """pool: CPU threads for the real-space launch, the spread and the gather (warpcapsule/threads.py;
+        FINUFFT and scipy.fft thread themselves). fourier: FOURIER (module docstring)."""
         self.fourier_method = resolve_fourier(fourier, device)
         self.finufft = _finufft() if self.fourier_method == "finufft" else None
         self.device, self.scalar, self.pool = device, scalar, pool
@@ -303,7 +303,7 @@ class Ewald:
         inv_2s2 = sc(0.5 / self.sigma ** 2)
         self.h_grid.zero_()
         kew.launch_spread(k, self.frac_s, q, self.a_mat, self.m_vec, self.p_vec, inv_2s2, sc(self.window_norm), self.e3,
-                          self.h_grid)
+                          self.h_grid, self.pool)
         axes = (1, 2, 3)
         if self.xp is not None:
             torch = self.torch
