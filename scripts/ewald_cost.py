@@ -17,6 +17,7 @@ with the growth exponent of each column (a least-squares fit of log time on log 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import time
 from pathlib import Path
 
@@ -60,7 +61,17 @@ def main(argv=None):
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     k_ff = kff.build(wp.float64)
-    fouriers = a.fourier.split(",")
+    fouriers = []
+    for f in a.fourier.split(","):  # leave out a Fourier part whose package this machine lacks, saying so
+        need = {"finufft": "finufft", "spectral": "torch" if wp.get_device(dev).is_cuda else "scipy"}.get(f)
+        if need is None:
+            raise SystemExit(f"--fourier {f!r}: finufft or spectral")
+        if importlib.util.find_spec(need) is None:
+            print(f"--fourier {f}: left out ({need} is not installed here)", flush=True)
+        else:
+            fouriers.append(f)
+    if not fouriers:
+        raise SystemExit("--fourier: none of the Fourier parts can run here")
     pool = threads.pool_for(a.threads, wp.get_device(dev))
     rows = []
     for N in (int(v) for v in a.sizes.split(",")):

@@ -183,7 +183,8 @@ class Ewald:
     def _spectral_init(self):
         """Grid sizes and arrays of the spectral Ewald method, allocated once (module docstring)."""
         Lx, Ly, Lz = self.box
-        # the largest |a_i| over strains (the y vector sheared by up to Lx / 2) and the face distances at zero strain
+        # the alias bound with the box sides L_i and the largest |a_i| over strains (a_2 sheared by up to Lx / 2):
+        # both hold at any strain (module docstring)
         a_max = (Lx, math.hypot(Ly, 0.5 * Lx), Lz)
         m = []
         for L, a in zip(self.box, a_max):
