@@ -107,6 +107,15 @@ def build(scalar):
         return wp.vec3i(int(wp.floor(f[0] * scalar(m[0]))), int(wp.floor(f[1] * scalar(m[1]))),
                         int(wp.floor(f[2] * scalar(m[2]))))
 
+    @wp.func
+    def window_z(f: vec3, base: wp.vec3i, m: wp.vec3i, p: wp.vec3i, lz: scalar, inv_2s2: scalar):
+        """The z factors of the window along a column (see `spread`): the first index k0 = base_z - p_z,
+        the ratio e2 = exp(-2 c zc dz) and its power e2^(-p_z) at the column's first point."""
+        dz = lz / scalar(m[2])
+        zc = (scalar(base[2]) / scalar(m[2]) - f[2]) * lz
+        return (base[2] - p[2], wp.exp(-scalar(2.0) * inv_2s2 * zc * dz),
+                wp.exp(scalar(2.0) * inv_2s2 * zc * dz * scalar(p[2])), zc)
+
     @wp.kernel(module="unique")
     def spread(fs: wp.array(dtype=vec3), q: wp.array(dtype=vec3), a: mat33, m: wp.vec3i, p: wp.vec3i,
                inv_2s2: scalar, norm: scalar, e3: wp.array(dtype=scalar), lo: int, hi: int,
@@ -131,11 +140,7 @@ def build(scalar):
         ii = ((i % m[0]) + m[0]) % m[0]
         if ii < lo or ii >= hi:
             return
-        dz = lz / scalar(m[2])
-        k0 = base[2] - p[2]
-        zc = (scalar(base[2]) / scalar(m[2]) - f[2]) * lz
-        e2 = wp.exp(-scalar(2.0) * inv_2s2 * zc * dz)
-        pw0 = wp.exp(scalar(2.0) * inv_2s2 * zc * dz * scalar(p[2]))  # e2^(-p_z)
+        k0, e2, pw0, zc = window_z(f, base, m, p, lz, inv_2s2)
         for jj in range(base[1] - p[1], base[1] + p[1] + 1):
             dj = scalar(jj) / scalar(m[1]) - f[1]
             jw = ((jj % m[1]) + m[1]) % m[1]
@@ -161,11 +166,7 @@ def build(scalar):
         lz = a[2][2]
         f = ft[t_]
         base = window_offset(f, m)
-        dz = lz / scalar(m[2])
-        k0 = base[2] - p[2]
-        zc = (scalar(base[2]) / scalar(m[2]) - f[2]) * lz
-        e2 = wp.exp(-scalar(2.0) * inv_2s2 * zc * dz)
-        pw0 = wp.exp(scalar(2.0) * inv_2s2 * zc * dz * scalar(p[2]))
+        k0, e2, pw0, zc = window_z(f, base, m, p, lz, inv_2s2)
         acc = vec3(zero, zero, zero)
         for i in range(base[0] - p[0], base[0] + p[0] + 1):
             di = scalar(i) / scalar(m[0]) - f[0]

@@ -17,14 +17,13 @@ with the growth exponent of each column (a least-squares fit of log time on log 
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import time
 from pathlib import Path
 
 import numpy as np
 import warp as wp
 
-from warpcapsule import threads
+from warpcapsule import ewald, threads
 from warpcapsule.ewald import Ewald
 from warpcapsule.kernels import far_field as kff
 
@@ -63,10 +62,10 @@ def main(argv=None):
     k_ff = kff.build(wp.float64)
     fouriers = []
     for f in a.fourier.split(","):  # leave out a Fourier part whose package this machine lacks, saying so
-        need = {"finufft": "finufft", "spectral": "torch" if wp.get_device(dev).is_cuda else "scipy"}.get(f)
-        if need is None:
+        if f not in ("finufft", "spectral"):
             raise SystemExit(f"--fourier {f!r}: finufft or spectral")
-        if importlib.util.find_spec(need) is None:
+        need = ewald.fourier_package(f, dev)
+        if not ewald.installed(need):
             print(f"--fourier {f}: left out ({need} is not installed here)", flush=True)
         else:
             fouriers.append(f)

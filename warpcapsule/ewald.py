@@ -65,6 +65,18 @@ ETA = 0.5  # the spectral Ewald window's share of the Gaussian exp(-k^2 / 4 xi^2
 BETA = math.sqrt(4.0 / (ETA * (2.0 - ETA)))  # the grid's alias spacing over k_max (module docstring)
 
 
+def fourier_package(fourier: str, device) -> str:
+    """The package a Fourier part needs on a device: FINUFFT's, or the FFT's of the spectral part
+    (PyTorch on a GPU, SciPy on the CPU)."""
+    if fourier == "finufft":
+        return "finufft"
+    return "torch" if wp.get_device(device).is_cuda else "scipy"
+
+
+def installed(package: str) -> bool:
+    return importlib.util.find_spec(package) is not None
+
+
 def resolve_fourier(fourier: str, device) -> str:
     """"auto": spectral on a GPU where PyTorch is installed (its FFT; no host round trip), else FINUFFT
     where it is installed, else spectral (on the CPU it needs only SciPy)."""
@@ -73,9 +85,9 @@ def resolve_fourier(fourier: str, device) -> str:
     if fourier != "auto":
         return fourier
     cuda = wp.get_device(device).is_cuda
-    if cuda and importlib.util.find_spec("torch") is not None:
+    if cuda and installed(fourier_package("spectral", device)):
         return "spectral"
-    if importlib.util.find_spec("finufft") is not None:
+    if installed("finufft"):
         return "finufft"
     if cuda:
         raise SceneError('domain.type = "periodic" on a GPU needs PyTorch (domain.ewald_fourier = "spectral", its '
@@ -197,11 +209,15 @@ class Ewald:
         self.h_grid = wp.zeros((3, *m), dtype=self.scalar, device=self.device)
         self.u_grid = wp.zeros((3, *m), dtype=self.scalar, device=self.device)
         self.m_vec = wp.vec3i(*m)
-        self.xp = None
+        # the window's cut radius, and its z table: the z face distance Lz does not change with the strain
+        self.window_radius = self.sigma * math.sqrt(-2.0 * math.log(self.tol))
+        pz = self._half_width(m[2], Lz)
+        tau = np.arange(-pz, pz + 1)
+        self.e3 = wp.array(np.exp(-0.5 / self.sigma ** 2 * (tau * Lz / m[2]) ** 2), dtype=self.scalar, device=self.device)
+        self.torch = None  # PyTorch on a GPU (its FFT), NumPy and scipy.fft on the CPU
         half = (3, m[0], m[1], m[2] // 2 + 1)
         if wp.get_device(self.device).is_cuda:
             self.torch = torch = _torch()
-            self.xp = torch
             self.h_t, self.u_t = wp.to_torch(self.h_grid), wp.to_torch(self.u_grid)  # views, no copies
             # PyTorch's work on the Warp stream of the device (the one current when the sum is built), in order
             # with the Warp launches, its allocations and frees too
@@ -213,12 +229,16 @@ class Ewald:
             dt = np.float64 if self.scalar == wp.float64 else np.float32
             self.k_hat, self.mult = np.empty(half, dt), np.empty(half[1:], dt)
 
+    def _half_width(self, M: int, width: float) -> int:
+        """The window's index half-width along an axis of M points and face distance `width`."""
+        return int(math.ceil(self.window_radius * M / width)) + 1
+
     def _spectral_multipliers(self, lat):
         """k_hat (3, M1, M2, M3 // 2 + 1) and the multiplier on the real FFT's half grid at the lattice lat,
         computed where the FFT runs (NumPy on the CPU, PyTorch on the GPU: no upload each stage), in fp64
         and stored in the run's precision."""
         M1, M2, M3 = self.grid_m
-        if self.xp is not None:
+        if self.torch is not None:
             xp = self.torch
             kw = dict(device=self.h_t.device, dtype=xp.float64)
             n = [xp.fft.fftfreq(M1, 1.0 / M1, **kw), xp.fft.fftfreq(M2, 1.0 / M2, **kw), xp.fft.rfftfreq(M3, 1.0 / M3, **kw)]
@@ -248,13 +268,8 @@ class Ewald:
         self.a_mat = self.T.mat33(*lat.A.ravel())
         self.a_inv = self.T.mat33(*lat.A_inv.ravel())
         if self.fourier_method == "spectral":
-            self.p_vec = wp.vec3i(*[int(math.ceil(self.sigma * math.sqrt(-2.0 * math.log(self.tol)) * M / w)) + 1
-                                    for M, w in zip(self.grid_m, lat.widths)])
-            pz = self.p_vec[2]  # the window's z table (fast Gaussian gridding; kernels/ewald.py)
-            dz = self.box[2] / self.grid_m[2]
-            tau = np.arange(-pz, pz + 1)
-            self.e3 = wp.array(np.exp(-0.5 / self.sigma ** 2 * (tau * dz) ** 2), dtype=self.scalar, device=self.device)
-            if self.xp is not None:  # on Warp's stream: the last evaluation may still read the old values
+            self.p_vec = wp.vec3i(*[self._half_width(M, w) for M, w in zip(self.grid_m, lat.widths)])
+            if self.torch is not None:  # on Warp's stream: the last evaluation may still read the old values
                 with self.torch.cuda.stream(self.torch_stream):
                     self._spectral_multipliers(lat)
             else:
@@ -306,7 +321,7 @@ class Ewald:
         kew.launch_spread(k, self.frac_s, q, self.a_mat, self.m_vec, self.p_vec, inv_2s2, sc(self.window_norm), self.e3,
                           self.h_grid, self.pool)
         axes = (1, 2, 3)
-        if self.xp is not None:
+        if self.torch is not None:
             torch = self.torch
             with torch.cuda.stream(self.torch_stream):
                 F = torch.fft.rfftn(self.h_t, dim=axes)
