@@ -21,6 +21,10 @@ same subtraction of w_i is exact there too, and one sum over all nodes serves on
 (The solve passes each capsule's density without its rigid motion, whose double layer vanishes
 outside it: components/solve.py GMRESSolve.rigid_free.)
 
+In the periodic box the node sum is the Ewald sum of kernels/ewald.py (dl_real_space and the Fourier
+part), and dl_cross_near meets every capsule's images as kernels/cross_near.py does (kernels/contact.py
+image; a capsule also its own, but for its primary image).
+
 Near field between capsules (dl_cross_near, the double-layer analogue of kernels/cross_near.py): for a
 target i and a triangle t of another capsule b within `reach` of its element sizes (BVH query with a
 box of half-width reach times b's current longest edge, exact point-triangle distance d, longest edge
@@ -48,6 +52,7 @@ from types import SimpleNamespace
 import warp as wp
 
 from . import common
+from . import contact as _contact
 from . import cross_near as _cross
 
 
@@ -153,77 +158,84 @@ def build(scalar):
                             kern += K
         return acc, kern
 
+    image = _contact.build(scalar).image
+
     @wp.kernel(module="unique")
     def dl_cross_near(x: wp.array(dtype=vec3), node_capsule: wp.array(dtype=int), meshes: wp.array(dtype=wp.uint64),
                       cap_tri_start: wp.array(dtype=int), cap_node_start: wp.array(dtype=int),
                       radius: wp.array(dtype=wp.float32), tris: wp.array2d(dtype=int), tri_weight: wp.array(dtype=scalar),
                       area: wp.array(dtype=scalar), normal: wp.array(dtype=vec3), w: wp.array(dtype=vec3), max_level: int,
-                      reach: scalar, resolve: scalar, out: wp.array(dtype=vec3), count: wp.array(dtype=int)):
-        """out[i] += for each other capsule b with triangles near x_i: (refined - node rule) over those triangles,
-        and the subtraction moved from w_i to w at b's point nearest x_i (module docstring)."""
+                      reach: scalar, resolve: scalar, n_img: int, A: mat33, A_inv: mat33, cen: wp.array(dtype=vec3),
+                      rad: wp.array(dtype=scalar), out: wp.array(dtype=vec3), count: wp.array(dtype=int)):
+        """out[i] += for each other capsule b (in a periodic box: each image of b, and of the node's own capsule
+        but its primary one; kernels/contact.py image) with triangles near x_i: (refined - node rule) over
+        those triangles, and the subtraction moved from w_i to w at b's point nearest x_i (module docstring)."""
         i = wp.tid()
         a = node_capsule[i]
-        p = x[i]
         wi = w[i]
-        pf = wp.vec3f(wp.float32(p[0]), wp.float32(p[1]), wp.float32(p[2]))
         acc = vec3(zero, zero, zero)
         n_near = int(0)
         for b in range(meshes.shape[0]):
-            if b == a:
-                continue
-            r = radius[b]
-            q = wp.mesh_query_aabb(meshes[b], pf - wp.vec3f(r, r, r), pf + wp.vec3f(r, r, r))
-            face = int(0)
-            here = int(0)
-            kern = mat33()  # the hybrid rule's int over b of the kernel: its near triangles' change here
-            best = scalar(1.0e30)
-            w_hat = wi
-            while wp.mesh_query_aabb_next(q, face):
-                t = cap_tri_start[b] + face
-                i0 = tris[t, 0]
-                i1 = tris[t, 1]
-                i2 = tris[t, 2]
-                x0 = x[i0]
-                x1 = x[i1]
-                x2 = x[i2]
-                h = wp.max(wp.length(x1 - x0), wp.max(wp.length(x2 - x1), wp.length(x0 - x2)))
-                qt = closest(p, x0, x1, x2)
-                d = wp.length(p - qt)
-                if d < best:  # the nearest point of b so far, and the density there (w linear on t)
-                    best = d
-                    e0 = x1 - x0
-                    e1 = x2 - x0
-                    g = qt - x0
-                    d00 = wp.dot(e0, e0)
-                    d01 = wp.dot(e0, e1)
-                    d11 = wp.dot(e1, e1)
-                    den = d00 * d11 - d01 * d01
-                    s1 = (d11 * wp.dot(g, e0) - d01 * wp.dot(g, e1)) / den
-                    s2 = (d00 * wp.dot(g, e1) - d01 * wp.dot(g, e0)) / den
-                    w_hat = w[i0] * (one - s1 - s2) + w[i1] * s1 + w[i2] * s2
-                if d < reach * h:
-                    n = int(2)
-                    L = int(1)
-                    while L < max_level and scalar(n) * d < resolve * h:
-                        L = L + 1
-                        n = n * 2
-                    S3 = half * tri_weight[t] * wp.length(wp.cross(x1 - x0, x2 - x0)) * third
-                    K0 = dl_kernel(p, x0, normal[i0], S3)
-                    K1 = dl_kernel(p, x1, normal[i1], S3)
-                    K2 = dl_kernel(p, x2, normal[i2], S3)
-                    fine, kfine = dl_sub_rule(p, wi, x0, x1, x2, normal[i0], normal[i1], normal[i2], w[i0], w[i1], w[i2],
-                                              tri_weight[t], n)
-                    acc += fine - (K0 * (w[i0] - wi) + K1 * (w[i1] - wi) + K2 * (w[i2] - wi))
-                    kern += kfine - (K0 + K1 + K2)
-                    here += 1
-            if here > 0:
-                # int_b T . n dS = 0 (x_i outside b), so w_i may be replaced by any constant: the density at the
-                # point of b nearest x_i, where the kernel peaks, leaves (w - w_hat) small there (a translation of
-                # b is then exact however w jumps across the gap)
-                for j in range(cap_node_start[b], cap_node_start[b + 1]):
-                    kern += dl_kernel(p, x[j], normal[j], area[j])
-                acc += kern * (wi - w_hat)
-                n_near += here
+            for im in range(n_img):
+                # the node moved by -s meets image s of capsule b
+                s, bound, primary = image(x[i], a, b, im, n_img, A, A_inv, cen[b], rad[b])
+                r = radius[b]
+                if primary or bound > scalar(1.7320508075688772) * scalar(r):  # beyond the query box's reach
+                    continue
+                p = x[i] - s
+                pf = wp.vec3f(wp.float32(p[0]), wp.float32(p[1]), wp.float32(p[2]))
+                q = wp.mesh_query_aabb(meshes[b], pf - wp.vec3f(r, r, r), pf + wp.vec3f(r, r, r))
+                face = int(0)
+                here = int(0)
+                kern = mat33()  # the hybrid rule's int over b of the kernel: its near triangles' change here
+                best = scalar(1.0e30)
+                w_hat = wi
+                while wp.mesh_query_aabb_next(q, face):
+                    t = cap_tri_start[b] + face
+                    i0 = tris[t, 0]
+                    i1 = tris[t, 1]
+                    i2 = tris[t, 2]
+                    x0 = x[i0]
+                    x1 = x[i1]
+                    x2 = x[i2]
+                    h = wp.max(wp.length(x1 - x0), wp.max(wp.length(x2 - x1), wp.length(x0 - x2)))
+                    qt = closest(p, x0, x1, x2)
+                    d = wp.length(p - qt)
+                    if d < best:  # the nearest point of b so far, and the density there (w linear on t)
+                        best = d
+                        e0 = x1 - x0
+                        e1 = x2 - x0
+                        g = qt - x0
+                        d00 = wp.dot(e0, e0)
+                        d01 = wp.dot(e0, e1)
+                        d11 = wp.dot(e1, e1)
+                        den = d00 * d11 - d01 * d01
+                        s1 = (d11 * wp.dot(g, e0) - d01 * wp.dot(g, e1)) / den
+                        s2 = (d00 * wp.dot(g, e1) - d01 * wp.dot(g, e0)) / den
+                        w_hat = w[i0] * (one - s1 - s2) + w[i1] * s1 + w[i2] * s2
+                    if d < reach * h:
+                        n = int(2)
+                        L = int(1)
+                        while L < max_level and scalar(n) * d < resolve * h:
+                            L = L + 1
+                            n = n * 2
+                        S3 = half * tri_weight[t] * wp.length(wp.cross(x1 - x0, x2 - x0)) * third
+                        K0 = dl_kernel(p, x0, normal[i0], S3)
+                        K1 = dl_kernel(p, x1, normal[i1], S3)
+                        K2 = dl_kernel(p, x2, normal[i2], S3)
+                        fine, kfine = dl_sub_rule(p, wi, x0, x1, x2, normal[i0], normal[i1], normal[i2], w[i0], w[i1],
+                                                  w[i2], tri_weight[t], n)
+                        acc += fine - (K0 * (w[i0] - wi) + K1 * (w[i1] - wi) + K2 * (w[i2] - wi))
+                        kern += kfine - (K0 + K1 + K2)
+                        here += 1
+                if here > 0:
+                    # int_b T . n dS = 0 (x_i outside b), so w_i may be replaced by any constant: the density at the
+                    # point of b nearest x_i, where the kernel peaks, leaves (w - w_hat) small there (a translation
+                    # of b is then exact however w jumps across the gap)
+                    for j in range(cap_node_start[b], cap_node_start[b + 1]):
+                        kern += dl_kernel(p, x[j], normal[j], area[j])
+                    acc += kern * (wi - w_hat)
+                    n_near += here
         out[i] = out[i] + acc
         count[i] = n_near
 
@@ -241,11 +253,12 @@ def launch_dl_subtracted(k, x, area, normal, w, out, pool=None):
 
 
 def launch_dl_cross_near(k, x, node_capsule, meshes, cap_tri_start, cap_node_start, radius, tris, tri_weight, area, normal,
-                         w, max_level, reach, resolve, out, count):
+                         w, max_level, reach, resolve, img, out, count):
     """out += the refined-minus-node-rule double layer of other capsules' near triangles (BVH meshes refitted to
-    x): a triangle within reach * h of the node, on 4^L sub-triangles with 2^L d >= resolve * h, L <= max_level."""
+    x): a triangle within reach * h of the node, on 4^L sub-triangles with 2^L d >= resolve * h, L <= max_level.
+    img: the CapsuleMeshes (its n_img, lattice A, A_inv and capsule bounds: the images of a periodic box)."""
     sc = out.dtype._wp_scalar_type_
     wp.launch(k.dl_cross_near, dim=x.shape[0], device=x.device,
               inputs=[x, node_capsule, meshes, cap_tri_start, cap_node_start, radius, tris, tri_weight, area, normal, w,
-                      max_level, sc(reach), sc(resolve)],
+                      max_level, sc(reach), sc(resolve), img.n_img, img.A, img.A_inv, img.cen, img.rad],
               outputs=[out, count])

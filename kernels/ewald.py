@@ -15,6 +15,20 @@ Kernels: `wrap` maps positions into the primary cell (fractional coordinates in 
 sums S^R over the sources within the cutoff rc of each target and its images, by HashGrid queries
 (a grid of the run's precision over the wrapped sources), one query per image shift.
 
+The periodic double layer (issue 18 in the box): the stress field of the Stokeslet, T_abc(r) = -6 r_a r_b r_c / r^5
+(r = source - target, the sign of kernels/double_layer.py), is a third derivative of the same biharmonic, so the
+same split gives (with C_d, C_rr the coefficients of I and r r of S^R above; derived in warpcapsule/ewald.py)
+
+  T^R(r) = B(r) r r r + A(r) (delta r + delta r + delta r),    A = 4 xi^3 / sqrt(pi) exp(-xi^2 r^2),
+           B = -(2 / r^4) (3 erfc(xi r) / r + (2 xi / sqrt(pi)) (3 + 2 xi^2 r^2) exp(-xi^2 r^2))
+  T^F(k) = -8 pi i [(delta_ab k_c + delta_ac k_b + delta_bc k_a) / k^2 - 2 k_a k_b k_c / k^4]
+           (1 + k^2 / 4 xi^2) exp(-k^2 / 4 xi^2)      (r = target - source in the transform: the - sign)
+
+`dl_real_space` sums the subtracted real part, A_j (w_j - wt_i) . T^R(y_j - x_i) . n_j over the sources
+within rc (a source on the target, r = 0, left out), `dl_sources` forms the symmetric source strengths
+A_j sym(w_j n_j) of the Fourier part, `dl_finish` adds the Fourier part less M_i . wt_i (M_i the Fourier
+part of a unit density: the subtraction's share of it).
+
 The spectral Ewald method's two grid passes (Lindbo & Tornberg 2010, J. Comput. Phys. 229, 8994; the
 parameters are derived in warpcapsule/ewald.py):
 `spread` H(x_g) = sum_j q_j g(x_g - y_j) and `gather` u_i += cell sum_g g(x_i - x_g) U(x_g), with the
@@ -49,6 +63,18 @@ def build(scalar):
         b = two_over_sqrt_pi * xi * wp.exp(-(xi * R) * (xi * R))
         return (a - b) * q + (a + b) * (wp.dot(r, q) / (R * R)) * r
 
+    @wp.func
+    def shift_is_far(g: vec3, widths: vec3, rc: scalar):
+        """Whether the cell of an image shift lies further than rc from the target (g: the target's fractional
+        coordinates less the shift's; in each lattice direction its distance from [0, 1) times the face
+        distance)."""
+        far = False
+        for k in range(3):
+            d = wp.max(zero, wp.max(-g[k], g[k] - one))
+            if d * widths[k] > rc:
+                far = True
+        return far
+
     @wp.kernel(module="unique")
     def wrap(x: wp.array(dtype=vec3), a_inv: mat33, a: mat33, frac: wp.array(dtype=vec3), y: wp.array(dtype=vec3)):
         """frac = x A^-1 reduced to [0, 1) (rows of A the lattice vectors), y = frac A."""
@@ -76,13 +102,7 @@ def build(scalar):
         rc2 = rc * rc
         rq = rc * scalar(1.0001)
         for s in range(shifts.shape[0]):
-            g = f - shift_n[s]
-            far = False
-            for k in range(3):
-                d = wp.max(zero, wp.max(-g[k], g[k] - one))
-                if d * widths[k] > rc:
-                    far = True
-            if far:
+            if shift_is_far(f - shift_n[s], widths, rc):
                 continue
             c = p - shifts[s]
             query = wp.hash_grid_query(grid, c, rq)
@@ -95,6 +115,77 @@ def build(scalar):
                     n += 1
         u[i] = acc
         count[i] = n
+
+    four_over_sqrt_pi = scalar(2.256758334191025)  # 4 / sqrt(pi)
+    two, three = scalar(2.0), scalar(3.0)
+
+    @wp.func
+    def dl_real_part(r: vec3, d: vec3, an: vec3, xi: scalar):
+        """T^R(r) contracted with d (the density difference) and an (area times normal), r = source - target."""
+        R2 = wp.dot(r, r)
+        R = wp.sqrt(R2)
+        x2 = xi * xi * R2
+        e = wp.exp(-x2)
+        A = four_over_sqrt_pi * xi * xi * xi * e
+        B = -(two / (R2 * R2)) * (three * wp.erfc(xi * R) / R + two_over_sqrt_pi * xi * (three + two * x2) * e)
+        rd = wp.dot(r, d)
+        rn = wp.dot(r, an)
+        return r * (B * rd * rn + A * wp.dot(d, an)) + d * (A * rn) + an * (A * rd)
+
+    @wp.kernel(module="unique")
+    def dl_real_space(grid: wp.uint64, xt: wp.array(dtype=vec3), ft: wp.array(dtype=vec3), wt: wp.array(dtype=vec3),
+                      ys: wp.array(dtype=vec3), ws: wp.array(dtype=vec3), an: wp.array(dtype=vec3),
+                      shifts: wp.array(dtype=vec3), shift_n: wp.array(dtype=vec3), widths: vec3, xi: scalar, rc: scalar,
+                      out: wp.array(dtype=vec3), count: wp.array(dtype=int)):
+        """out[i] = sum over images t and sources j with 0 < |y_j + t - x_i| < rc of (ws_j - wt_i) . T^R . an_j
+        (the image skipping of real_space)."""
+        i = wp.tid()
+        p = xt[i]
+        f = ft[i]
+        wi = wt[i]
+        acc = vec3(zero, zero, zero)
+        n = int(0)
+        rc2 = rc * rc
+        rq = rc * scalar(1.0001)
+        for s in range(shifts.shape[0]):
+            if shift_is_far(f - shift_n[s], widths, rc):
+                continue
+            c = p - shifts[s]
+            query = wp.hash_grid_query(grid, c, rq)
+            j = int(0)
+            while wp.hash_grid_query_next(query, j):
+                r = ys[j] - c
+                r2 = wp.dot(r, r)
+                if r2 < rc2 and r2 > zero:
+                    acc += dl_real_part(r, ws[j] - wi, an[j], xi)
+                    n += 1
+        out[i] = acc
+        count[i] = n
+
+    half_ = scalar(0.5)
+
+    @wp.kernel(module="unique")
+    def dl_sources(w: wp.array(dtype=vec3), an: wp.array(dtype=vec3), sd: wp.array(dtype=vec3),
+                   so: wp.array(dtype=vec3)):
+        """The symmetric part of w an^T: sd its diagonal, so its (xy, xz, yz) entries."""
+        j = wp.tid()
+        a = w[j]
+        b = an[j]
+        sd[j] = vec3(a[0] * b[0], a[1] * b[1], a[2] * b[2])
+        so[j] = vec3(half_ * (a[0] * b[1] + a[1] * b[0]), half_ * (a[0] * b[2] + a[2] * b[0]),
+                     half_ * (a[1] * b[2] + a[2] * b[1]))
+
+    @wp.kernel(module="unique")
+    def dl_finish(four: wp.array(dtype=vec3), md: wp.array(dtype=vec3), mo: wp.array(dtype=vec3),
+                  wt: wp.array(dtype=vec3), out: wp.array(dtype=vec3)):
+        """out += four - M . wt, M symmetric with diagonal md and (xy, xz, yz) entries mo."""
+        i = wp.tid()
+        w = wt[i]
+        d = md[i]
+        o = mo[i]
+        mw = vec3(d[0] * w[0] + o[0] * w[1] + o[1] * w[2], o[0] * w[0] + d[1] * w[1] + o[2] * w[2],
+                  o[1] * w[0] + o[2] * w[1] + d[2] * w[2])
+        out[i] = out[i] + four[i] - mw
 
     @wp.kernel(module="unique")
     def add_scaled(a: wp.array(dtype=vec3), s: scalar, out: wp.array(dtype=vec3)):
@@ -186,7 +277,8 @@ def build(scalar):
         out[t_] = out[t_] + norm * acc
 
     return SimpleNamespace(wrap=wrap, real_space=real_space, add_scaled=add_scaled, real_part=real_part,
-                           spread=spread, gather=gather)
+                           spread=spread, gather=gather, dl_real_part=dl_real_part, dl_real_space=dl_real_space,
+                           dl_sources=dl_sources, dl_finish=dl_finish)
 
 
 def launch_wrap(k, x, a_inv, a, frac, y):
@@ -197,6 +289,20 @@ def launch_real_space(k, grid, xt, ft, ys, q, shifts, shift_n, widths, xi, rc, u
     """pool: CPU threads (warpcapsule.threads), each taking a contiguous block of targets."""
     common.launch_split(k.real_space, xt.shape[0], [grid, xt, ft, ys, q, shifts, shift_n, widths, xi, rc], [u, count],
                         {1, 2, 10, 11}, pool, xt.device)
+
+
+def launch_dl_real_space(k, grid, xt, ft, wt, ys, ws, an, shifts, shift_n, widths, xi, rc, out, count, pool=None):
+    """The subtracted real-space double layer (pool: CPU threads, each a contiguous block of targets)."""
+    common.launch_split(k.dl_real_space, xt.shape[0], [grid, xt, ft, wt, ys, ws, an, shifts, shift_n, widths, xi, rc],
+                        [out, count], {1, 2, 3, 12, 13}, pool, xt.device)
+
+
+def launch_dl_sources(k, w, an, sd, so):
+    wp.launch(k.dl_sources, dim=w.shape[0], device=w.device, inputs=[w, an], outputs=[sd, so])
+
+
+def launch_dl_finish(k, four, md, mo, wt, out):
+    wp.launch(k.dl_finish, dim=out.shape[0], device=out.device, inputs=[four, md, mo, wt], outputs=[out])
 
 
 def launch_add_scaled(k, a, s, out):

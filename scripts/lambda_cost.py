@@ -2,6 +2,10 @@
 lambda, beside the lambda = 1 explicit step, side by side in one run on one device.
 
     python scripts/lambda_cost.py --lams 0.1,0.5,1,2,5,10 --meshes geodesic:2,geodesic:3 --steps 30 --out docs/lambda
+    python scripts/lambda_cost.py --box 4 --lams 0.2,1,5 --meshes geodesic:2,geodesic:3 --out docs/lambda
+
+--box L: the capsule in a sheared cubic box of side L (domain.type = "periodic": the single layer and, at
+lambda != 1, the double layer by Ewald sums; --fourier their Fourier part, --tol domain.ewald_tol).
 
 Each case: a neo-Hookean capsule (G = 0.1) from rest, fixed RK2 steps of the scene's explicit estimate,
 --steps steps after one warm-up step (compilation excluded); the time per step is the median over the
@@ -31,8 +35,13 @@ def main(argv=None):
     ap.add_argument("--lams", default="0.1,1,10")
     ap.add_argument("--meshes", default="geodesic:2")
     ap.add_argument("--steps", type=int, default=10)
+    ap.add_argument("--box", type=float, default=0.0, help="a periodic cubic box of this side (0: unbounded)")
+    ap.add_argument("--fourier", default="auto", help="periodic: domain.ewald_fourier")
+    ap.add_argument("--tol", type=float, default=1e-8, help="periodic: domain.ewald_tol")
     ap.add_argument("--out", default="lambda_cost")
     a = ap.parse_args(argv)
+    box = {} if a.box <= 0 else {"domain.type": "periodic", "domain.box": [a.box] * 3, "domain.ewald_fourier": a.fourier,
+                                 "domain.ewald_tol": a.tol}
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     rows, base = [], {}
@@ -40,7 +49,7 @@ def main(argv=None):
         for lam in (float(v) for v in a.lams.split(",")):
             scene = sc.default().replace(**{"membrane.law": "neo-hookean", "membrane.G": 0.1, "flow.viscosity_ratio": lam,
                                             "time.integrator": "rk2", "time.dt": 0.01, "time.check_dt": False,
-                                            **mesh_keys(mspec)})
+                                            **mesh_keys(mspec), **box})
             dt = stepper.scene_dt_limit(scene)
             scene = scene.replace(**{"time.dt": dt, "time.t_end": dt * (a.steps + 1)})
             s = sim.Simulation(mdl.Model.from_scene(scene, device=a.device))
@@ -59,7 +68,8 @@ def main(argv=None):
             if lam == 1.0:
                 base[mspec] = (ms, dt)
             rows.append(dict(mesh=mspec, nodes=s.model.n_nodes, lam=lam, solve=v.name, dt=dt, iterations=round(its, 2),
-                             ms_per_step=ms, device=a.device))
+                             ms_per_step=ms, device=a.device, box=a.box if a.box > 0 else "unbounded",
+                             fourier=v.far.ewald.fourier_method if a.box > 0 else ""))
             print(rows[-1], flush=True)
     for r in rows:
         b = base.get(r["mesh"])
@@ -67,8 +77,10 @@ def main(argv=None):
         # per unit kt: each run steps at its own estimate (stepper.lambda_dt_factor)
         r["ratio_per_kt"] = round(r["ms_per_step"] / b[0] * b[1] / r["dt"], 2) if b else float("nan")
     write_csv(out / "lambda_cost.csv", rows)
+    where = (f"a periodic cubic box of side {a.box:g} (Ewald tol {a.tol:g}, Fourier part {rows[0]['fourier']})"
+             if a.box > 0 else "unbounded")
     lines = [f"# Cost of lambda != 1 ({a.device}, fp64, neo-Hookean G = 0.1, RK2 at the explicit estimate, "
-             f"{a.steps} steps)", "", "| mesh | nodes | lambda | solve | dt | GMRES iterations / solve | ms / step | "
+             f"{a.steps} steps, {where})", "", "| mesh | nodes | lambda | solve | dt | GMRES iterations / solve | ms / step | "
              "/ lambda = 1 | / lambda = 1 per kt |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     lines += [f"| {r['mesh']} | {r['nodes']} | {r['lam']:g} | {r['solve']} | {r['dt']:.3g} | {r['iterations']} | "
               f"{r['ms_per_step']} | {r['ratio_to_lambda1']} | {r['ratio_per_kt']} |" for r in rows]

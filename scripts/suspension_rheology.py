@@ -3,6 +3,9 @@ stress differences against the volume fraction phi and G, and the dilute limit.
 
     python scripts/suspension_rheology.py --phis 0.05,0.1 --G 0.05,0.1 --n 8 --t-end 4 --out docs/periodic
     python scripts/suspension_rheology.py --dilute 4,6,8,12 --G 0.1 --t-end 4 --out docs/periodic
+    python scripts/suspension_rheology.py --dilute 4,6,8 --G 0.1 --lam 5 --t-end 4 --out docs/periodic/lam5
+
+--lam: the viscosity ratio of every capsule (lambda != 1: the double layer, periodic by the same Ewald split).
 
 Suspensions: n neo-Hookean capsules (geodesic s = --subdivisions) placed at random without overlap
 (warpcapsule.placement, --seed, minimum-image gaps >= 0.2 a) in a cubic box at each phi; each run writes
@@ -41,8 +44,8 @@ def run(d: dict, path: Path):
     return output.read_run(path)
 
 
-def sections(G, t_end, interval):
-    return dict(membrane={"law": "neo-hookean", "G": G},
+def sections(G, t_end, interval, lam=1.0):
+    return dict(membrane={"law": "neo-hookean", "G": G}, flow={"viscosity_ratio": lam},
                 time={"t_end": t_end, "dt": "auto", "integrator": "rk23"},
                 output={"interval": interval, "stresslet": True})
 
@@ -68,29 +71,31 @@ def main(argv=None):
     ap.add_argument("--t-end", type=float, default=4.0)
     ap.add_argument("--dilute", default="", help="box sides L of the dilute-limit table")
     ap.add_argument("--interval", type=float, default=0.1, help="kt between frames (the averages' samples)")
+    ap.add_argument("--lam", type=float, default=1.0, help="the viscosity ratio lambda")
     ap.add_argument("--out", default="suspension_rheology")
     a = ap.parse_args(argv)
+    tag = "" if a.lam == 1.0 else f"_lam{a.lam:g}"
     out = Path(a.out)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     tmpl = {"mesh": "geodesic", "subdivisions": a.subdivisions}
     rows = []
     for G in (float(v) for v in a.G.split(",")):
         for phi in (float(v) for v in a.phis.split(",") if v):
-            d = placement.suspension(a.n, phi, seed=a.seed, template=tmpl, **sections(G, a.t_end, a.interval))
-            r = run(d, out / "runs" / f"susp_n{a.n}_phi{phi:g}_G{G:g}_s{a.subdivisions}.h5")
+            d = placement.suspension(a.n, phi, seed=a.seed, template=tmpl, **sections(G, a.t_end, a.interval, a.lam))
+            r = run(d, out / "runs" / f"susp_n{a.n}_phi{phi:g}_G{G:g}_s{a.subdivisions}{tag}.h5")
             rows.append({"kind": "suspension", "n": a.n, "phi": phi, "G": G, "box": d["domain"]["box"][0],
                          **averages(r, ("eta_r", "N1_bulk", "N2_bulk"))})
             print(rows[-1], flush=True)
         if a.dilute:
-            base = {"capsule": tmpl, **sections(G, a.t_end, a.interval)}
-            r0 = run(base, out / "runs" / f"dilute_unbounded_G{G:g}_s{a.subdivisions}.h5")
+            base = {"capsule": tmpl, **sections(G, a.t_end, a.interval, a.lam)}
+            r0 = run(base, out / "runs" / f"dilute_unbounded_G{G:g}_s{a.subdivisions}{tag}.h5")
             ref = averages(r0, ("Sxy", "N1"))
             mu = 2.5 * ref["Sxy"]
             rows.append({"kind": "unbounded", "n": 1, "G": G, "phi": 0.0, "intrinsic": mu,
                          "intrinsic_err": 2.5 * ref["Sxy_err"], **{k: ref[k] for k in ("status", "t", "steps", "wall_s")}})
             for L in (float(v) for v in a.dilute.split(",")):
                 d = {**base, "domain": {"type": "periodic", "box": [L, L, L]}}
-                r = run(d, out / "runs" / f"dilute_L{L:g}_G{G:g}_s{a.subdivisions}.h5")
+                r = run(d, out / "runs" / f"dilute_L{L:g}_G{G:g}_s{a.subdivisions}{tag}.h5")
                 av = averages(r, ("eta_r", "N1_bulk", "N2_bulk"))
                 phi = 4 * math.pi / 3 / L ** 3
                 rows.append({"kind": "dilute", "n": 1, "G": G, "box": L, "phi": phi,
@@ -99,7 +104,7 @@ def main(argv=None):
                 print(rows[-1], flush=True)
     write_csv(out / "suspension_rheology.csv", rows)
     lines = [f"# Suspension rheology in a sheared periodic box (neo-Hookean, geodesic s = {a.subdivisions}, "
-             f"dt = auto, to kt = {a.t_end:g}; averages over kt >= {a.t_end / 2:g}, block standard errors)", ""]
+             f"lambda = {a.lam:g}, dt = auto, to kt = {a.t_end:g}; averages over kt >= {a.t_end / 2:g}, block standard errors)", ""]
     sus = [r for r in rows if r["kind"] == "suspension"]
     if sus:
         lines += ["| n | phi | G | box (a) | eta_r | N1 / (mu k) | N2 / (mu k) | status | steps | wall s |",

@@ -138,8 +138,8 @@ def test_lambda_scene_checks():
         sc.from_dict({"flow": {"viscosity_ratio": 0.0}})
     two = sc.from_dict({"capsule": [{"center": [0, 0, 0]}, {"center": [3, 0, 0]}], "flow": {"viscosity_ratio": 2.0}})
     assert len(two.capsules) == 2  # several capsules: the double layer runs over every surface
-    with pytest.raises(SceneError, match="periodic"):
-        sc.from_dict({"domain": {"type": "periodic"}, "flow": {"viscosity_ratio": 2.0}})
+    box = sc.from_dict({"domain": {"type": "periodic"}, "flow": {"viscosity_ratio": 2.0}})  # the periodic double layer
+    assert box.flow.viscosity_ratio == 2.0  # (tests/test_periodic_lambda.py)
     with pytest.raises(SceneError, match="membrane.forces = 'seed'"):
         sc.from_dict({"membrane": {"forces": "seed"}, "flow": {"viscosity_ratio": 2.0}})
     for step in ("stabilized", "explicit"):  # bending at lambda != 1, either step

@@ -140,6 +140,11 @@ def test_suspension_rheology_script(tmp_path):
     sus, unb, dil = rows
     assert float(sus["eta_r"]) > 1.0 and float(sus["eta_r_err"]) >= 0.0
     assert float(unb["intrinsic"]) > 0 and abs(float(dil["intrinsic"]) / float(unb["intrinsic"]) - 1) < 0.5
+    suspension_rheology.main(["--dilute", "5", "--G", "0.1", "--lam", "3", "--t-end", "0.5", "--interval", "0.05",
+                              "--subdivisions", "1", "--out", str(tmp_path / "lam")])
+    assert sorted(p.name for p in (tmp_path / "lam" / "runs").glob("*.h5")) == ["dilute_L5_G0.1_s1_lam3.h5",
+                                                                               "dilute_unbounded_G0.1_s1_lam3.h5"]
+    assert "lambda = 3" in (tmp_path / "lam" / "suspension_rheology.md").read_text()
 
 
 def test_ewald_cost_script(tmp_path):
@@ -174,6 +179,11 @@ def test_lambda_cost_script(tmp_path):
     rows = list(csv.DictReader(open(tmp_path / "lambda_cost.csv")))
     assert [r["solve"] for r in rows] == ["explicit", "gmres"] and float(rows[1]["iterations"]) > 0
     assert float(rows[0]["ratio_to_lambda1"]) == 1.0
+    lambda_cost.main(["--lams", "1,3", "--meshes", "geodesic:1", "--steps", "2", "--box", "4", "--tol", "1e-6",
+                      "--out", str(tmp_path / "box")])
+    rows = list(csv.DictReader(open(tmp_path / "box" / "lambda_cost.csv")))
+    assert [r["box"] for r in rows] == ["4.0", "4.0"] and float(rows[1]["iterations"]) > 0
+    assert "periodic cubic box of side 4" in (tmp_path / "box" / "lambda_cost.md").read_text()
 
 
 def test_lambda_stability_reads_the_force_sheet(tmp_path):

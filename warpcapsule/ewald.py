@@ -7,7 +7,7 @@ components/far_field.py: u = far / (8 pi mu)). The lattice vectors are the rows 
 A = [[Lx, 0, 0], [dx, Ly, 0], [0, 0, Lz]]: a box sheared by the accumulated strain, dx = gamma Ly
 reduced to [-Lx/2, Lx/2) (Lees & Edwards 1972: the lattice at gamma + Lx/Ly is the same lattice).
 
-Derivation of the split. S = (I lap - grad grad) h with h = -r, whose transform is 8 pi / k^4. Split
+Derivation of the split. S = (grad grad - I lap) h with h = -r, whose transform is 8 pi / k^4. Split
 it as 8 pi / k^4 = h^F + h^R with h^F = 8 pi / k^4 (1 + k^2 / 4 xi^2) exp(-k^2 / 4 xi^2) (Hasimoto's). With
 the transforms of erf(xi r) / r (4 pi exp(-k^2/4xi^2) / k^2) and of its radial Poisson solution,
 dh^F/dr = -erf(xi r), so dh^R/dr = -erfc(xi r) and d2h^R/dr2 = (2 xi / sqrt(pi)) exp(-xi^2 r^2); for a
@@ -165,6 +165,7 @@ class Ewald:
         """pool: CPU threads for the real-space launch, the spread and the gather (warpcapsule/threads.py;
         FINUFFT and scipy.fft thread themselves). fourier: FOURIER (module docstring)."""
         self.fourier_method = resolve_fourier(fourier, device)
+        self.dl_mult = getattr(self, "dl_mult", None)  # StressletEwald's: the Fourier multiplier times |k|
         self.finufft = _finufft() if self.fourier_method == "finufft" else None
         self.device, self.scalar, self.pool = device, scalar, pool
         self.T = common.build(scalar).types
@@ -257,6 +258,8 @@ class Ewald:
         for c in range(3):  # into the arrays allocated once (a CUDA graph could replay them)
             self.k_hat[c] = k[c] * rk
         self.mult[...] = mult
+        if self.dl_mult is not None:
+            self.dl_mult[...] = mult / rk
 
     def set_strain(self, strain: float):
         """Shear the lattice to the accumulated strain (Lees-Edwards); precomputes the Fourier multipliers."""
@@ -287,9 +290,12 @@ class Ewald:
         k2[zero] = 1.0
         factor = 8 * math.pi * (1.0 / k2 + 0.25 / self.xi ** 2) * np.exp(-0.25 * k2 / self.xi ** 2) / lat.volume
         factor[zero | (k2 > self.kmax ** 2)] = 0.0
-        k /= np.sqrt(k2)[..., None]
+        k_abs = np.sqrt(k2)
+        k /= k_abs[..., None]
         self.k_hat = k
         self.factor = factor
+        if self.dl_mult is not None:  # StressletEwald's multiplier: the Stokeslet's times |k|
+            self.dl_mult = factor * k_abs
 
     def real_space(self, xt, xs, q, out):
         k = self.k
@@ -353,3 +359,140 @@ class Ewald:
     def self_term(self) -> float:
         """S^F(0) = 4 xi / sqrt(pi) (times I): subtract it times q_i where a target is its own source."""
         return 4.0 * self.xi / math.sqrt(math.pi)
+
+
+def _dl_modes(k, Sd, So, m):
+    """The Fourier part's modes of the double layer: -i m (2 S k + k tr S - 2 k (k . S . k)) for the symmetric
+    strengths S (diagonal Sd, entries So = (xy, xz, yz)), k the unit wave vectors, m the real multiplier
+    (the Stokeslet's times |k|). Elementwise on NumPy or PyTorch arrays; returns the three components."""
+    Sk = (Sd[0] * k[0] + So[0] * k[1] + So[1] * k[2], So[0] * k[0] + Sd[1] * k[1] + So[2] * k[2],
+          So[1] * k[0] + So[2] * k[1] + Sd[2] * k[2])
+    c = Sd[0] + Sd[1] + Sd[2] - 2.0 * (k[0] * Sk[0] + k[1] * Sk[1] + k[2] * Sk[2])
+    f = m * -1j
+    return [f * (2.0 * Sk[a] + k[a] * c) for a in range(3)]
+
+
+def _unit_modes(k, v, m):
+    """The modes of the matrix M_ab = sum_j T^F_abc v_jc (v = area times normal: a unit density's double
+    layer): -i m (v_a k_b + k_a v_b + delta_ab (k . v) - 2 k_a k_b (k . v)); diagonal, then (xy, xz, yz)."""
+    f = m * -1j
+    vk = k[0] * v[0] + k[1] * v[1] + k[2] * v[2]
+    d = [f * (2.0 * v[a] * k[a] + vk - 2.0 * k[a] * k[a] * vk) for a in range(3)]
+    o = [f * (v[a] * k[b] + k[a] * v[b] - 2.0 * k[a] * k[b] * vk) for a, b in ((0, 1), (0, 2), (1, 2))]
+    return d, o
+
+
+class StressletEwald(Ewald):
+    """The periodic double layer by the same Ewald split (issue 18 in the box; kernels/ewald.py):
+
+        out_i = sum_j (ws_j - wt_i) . T_per(y_j - x_i) . an_j,    T_per(r) = sum_n T(r + n A),
+
+    T_abc(r) = -6 r_a r_b r_c / r^5, an_j the source's area times its normal; with wt = 0 the plain sum.
+    Derivation: with g = -h = r (S = (I lap - grad grad) g, the pressure p_b = -d_b lap g),
+    T_abc = -delta_ac p_b + d_c S_ab + d_a S_cb = (delta_ab d_c + delta_ac d_b + delta_bc d_a) lap g - 2 d_a d_b d_c g,
+    so Hasimoto's split of h splits T: T^F(k) the transform above times (1 + k^2/4 xi^2) exp(-k^2/4 xi^2), fully
+    symmetric, and for the radial g^R (dg^R/dr = erfc(xi r)) with S^R = C_d I + C_rr r r, T^R = (C_d'/r + C_rr)
+    (delta r + ...) + 2 (C_rr'/r) r r r, which is the A, B of kernels/ewald.py (checked symbolically). Its
+    truncation error against a tight reference: 0.65-1.44 tol at tol 1e-4 to 1e-8 (tests/test_periodic_lambda.py). The k = 0 mode is left out, as for the Stokeslet: then a unit
+    density on closed surfaces gives -8 pi (chi - phi) I, chi the indicator of their insides and phi their
+    volume over the box's (tests/test_periodic_lambda.py).
+
+    `prepare(xt, xs)` wraps targets and sources and builds the real space's grid; `unit(an)` the Fourier
+    part M_i of a unit density at the targets (the subtraction's share); `apply(wt, ws, an, out)` the sum
+    (at the positions, strengths an and M of the last prepare and unit)."""
+
+    def __init__(self, device, scalar, n_targets: int, n_sources: int, box, tol: float = 1e-8,
+                 rc: float | None = None, strain: float = 0.0, pool=None, fourier: str = "auto"):
+        self.dl_mult = np.zeros(0)  # set by set_strain (FINUFFT) or allocated by _spectral_init
+        super().__init__(device, scalar, n_targets, n_sources, box, tol=tol, rc=rc, strain=strain, pool=pool,
+                         fourier=fourier)
+        z = lambda n: wp.zeros(n, dtype=self.T.vec3, device=device)  # noqa: E731
+        self.sd, self.so = z(n_sources), z(n_sources)
+        self.md, self.mo, self.four = z(n_targets), z(n_targets), z(n_targets)
+
+    def _spectral_init(self):
+        super()._spectral_init()
+        m = self.grid_m
+        self.h_grid2 = wp.zeros((3, *m), dtype=self.scalar, device=self.device)
+        self.u_grid2 = wp.zeros((3, *m), dtype=self.scalar, device=self.device)
+        if self.torch is not None:
+            self.h_t2, self.u_t2 = wp.to_torch(self.h_grid2), wp.to_torch(self.u_grid2)
+            with self.torch.cuda.stream(self.torch_stream):
+                self.dl_mult = self.torch.empty_like(self.mult)
+        else:
+            self.dl_mult = np.empty_like(self.mult)
+
+    def prepare(self, xt, xs):
+        k = self.k
+        kew.launch_wrap(k, xs, self.a_inv, self.a_mat, self.frac_s, self.y_s)
+        if xt is xs:  # the solve's: targets are the sources
+            wp.copy(self.frac_t, self.frac_s)
+            wp.copy(self.y_t, self.y_s)
+        else:
+            kew.launch_wrap(k, xt, self.a_inv, self.a_mat, self.frac_t, self.y_t)
+        self.grid.build(self.y_s, self.rc)
+        if self.fourier_method == "finufft":  # the NUFFT's points, in [-pi, pi), once per geometry
+            self._fs = np.ascontiguousarray(2 * math.pi * (self.frac_s.numpy().astype(np.float64).T - 0.5))
+            self._ft = np.ascontiguousarray(2 * math.pi * (self.frac_t.numpy().astype(np.float64).T - 0.5))
+
+    # --- the Fourier part: spread / transform / multiply / back, for 3 or 6 source and output components
+    def _spectral(self, sources, modes, outputs):
+        """sources: 1 or 2 vec3 arrays spread into h_grid (and h_grid2); modes(F list of 3-component transforms)
+        -> list of 3-component mode arrays, one per output; outputs: vec3 arrays the field is gathered into."""
+        k, sc = self.k, self.scalar
+        inv_2s2 = sc(0.5 / self.sigma ** 2)
+        grids_in = [self.h_grid, self.h_grid2][:len(sources)]
+        for q, h in zip(sources, grids_in):
+            h.zero_()
+            kew.launch_spread(k, self.frac_s, q, self.a_mat, self.m_vec, self.p_vec, inv_2s2, sc(self.window_norm),
+                              self.e3, h, self.pool)
+        axes = (1, 2, 3)
+        grids_out = [self.u_grid, self.u_grid2][:len(outputs)]
+        if self.torch is not None:
+            torch = self.torch
+            with torch.cuda.stream(self.torch_stream):
+                F = [torch.fft.rfftn(t, dim=axes) for t in (self.h_t, self.h_t2)[:len(sources)]]
+                for U, t in zip(modes(F, self.dl_mult), (self.u_t, self.u_t2)):
+                    t.copy_(torch.fft.irfftn(torch.stack(U), s=self.grid_m, dim=axes))
+        else:
+            workers = self.pool.n if self.pool is not None else 1
+            F = [sfft.rfftn(h.numpy(), axes=axes, workers=workers) for h in grids_in]
+            for U, g in zip(modes(F, self.dl_mult), grids_out):
+                g.numpy()[...] = sfft.irfftn(np.stack(U), s=self.grid_m, axes=axes, workers=workers)
+        for g, out in zip(grids_out, outputs):
+            out.zero_()
+            kew.launch_gather(k, self.frac_t, self.a_mat, self.m_vec, self.p_vec, inv_2s2, sc(self.cell * self.window_norm),
+                              self.e3, g, out, self.pool)
+
+    def _finufft(self, sources, modes, outputs):
+        fs, ft = self._fs, self._ft
+        eps = max(self.tol, 1e-14)
+        c = np.ascontiguousarray(np.concatenate([q.numpy().astype(np.float64).T for q in sources])).astype(np.complex128)
+        F = self.finufft.nufft3d1(fs[0], fs[1], fs[2], c, n_modes=self.n_modes, eps=eps, isign=-1)
+        F = [F[3 * i:3 * i + 3] for i in range(len(sources))]
+        kh = np.moveaxis(self.k_hat, -1, 0)
+        U = np.ascontiguousarray(np.concatenate([np.stack(u) for u in modes(F, self.dl_mult, kh)]))
+        u = self.finufft.nufft3d2(ft[0], ft[1], ft[2], U, eps=eps, isign=1).real
+        dt = np.float64 if self.scalar == wp.float64 else np.float32
+        for i, out in enumerate(outputs):
+            out.assign(np.ascontiguousarray(u[3 * i:3 * i + 3].T).astype(dt))
+
+    def _fourier(self, sources, modes, outputs):
+        if self.fourier_method == "spectral":
+            self._spectral(sources, lambda F, m: modes(F, m, self.k_hat), outputs)
+        else:
+            self._finufft(sources, modes, outputs)
+
+    def unit(self, an):
+        """md, mo: the Fourier part of a unit density at the targets, M_i (diagonal, then xy, xz, yz)."""
+        self._fourier([an], lambda F, m, kh: _unit_modes(kh, F[0], m), [self.md, self.mo])
+
+    def apply(self, wt, ws, an, out):
+        """out = sum_j (ws_j - wt_i) . T_per(y_j - x_i) . an_j (class docstring); `count` the real-space pairs."""
+        k = self.k
+        kew.launch_dl_real_space(k, self.grid.id, self.y_t, self.frac_t, wt, self.y_s, ws, an, self.shifts, self.shift_n,
+                                 self.widths, self.scalar(self.xi), self.scalar(self.rc), out, self.count, self.pool)
+        kew.launch_dl_sources(k, ws, an, self.sd, self.so)
+        self._fourier([self.sd, self.so], lambda F, m, kh: [_dl_modes(kh, F[0], F[1], m)], [self.four])
+        kew.launch_dl_finish(k, self.four, self.md, self.mo, wt, out)
+        return out

@@ -312,17 +312,15 @@ def _check_viscosity_ratio(sc: dict, caps):
     if lam == 1.0:
         return
     why = None
-    if sc["domain"].type == "periodic":
-        why = 'domain.type = "periodic" (the double layer has no periodic sum yet)'
-    elif sc["membrane"].forces != "energy":
+    if sc["membrane"].forces != "energy":
         why = f'membrane.forces = {sc["membrane"].forces!r} (the double layer is built on the energy scheme\'s nodes)'
     if lam < 0.05 and any(c.mesh == "latlong" for c in caps):
         logging.getLogger("warpcapsule").warning(
             "flow.viscosity_ratio = %g with a latlong capsule: below about 0.05 its pole rings fold under compression "
             "at any time step (latlong 24x12 at 0.01, docs/method.md); capsule.mesh = \"geodesic\" runs it", lam)
     if why:
-        raise SceneError(f"flow.viscosity_ratio = {lam!r}: lambda != 1 runs capsules in an unbounded fluid with the "
-                         f"energy forces; this scene has {why}")
+        raise SceneError(f"flow.viscosity_ratio = {lam!r}: lambda != 1 runs with the energy forces; this scene has "
+                         f"{why}")
 
 
 def _check_domain(sc: dict, n_capsules: int):

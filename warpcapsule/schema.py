@@ -210,8 +210,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "flow": {
         "viscosity_ratio": Key(1.0, NUM, "lambda = inner / outer viscosity: 1 (the seed's: no double layer), or any "
                                "other value in [0.01, 1e4] (the double layer over every capsule, solved by GMRES; "
-                               "unbounded fluid, energy forces, bending with either step; below about 0.05 use the geodesic mesh: latlong "
-                               "pole rings fold)", check=_between(0.01, 1.0e4)),
+                               "unbounded or periodic (its Ewald sum), energy forces, bending with either step; below about 0.05 use the "
+                               "geodesic mesh: latlong pole rings fold)", check=_between(0.01, 1.0e4)),
         "type": Key("shear", str, "incident flow: u = k (y, 0, 0)", ("shear",)),
         "schedule": Key([[0.0, 1.0]], list, "shear rate k(t)/k as [[t0, r0], [t1, r1], ...], piecewise constant",
                         check=_schedule),

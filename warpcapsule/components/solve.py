@@ -12,6 +12,19 @@ composed once from the scene's components.
              the volume constraint. Stats: `iterations` and `residual` of the last solve. With several
              capsules D runs over every surface (the principal value on the target's own) and b has
              the single layer's near field between capsules, as the explicit solve does.
+             In the periodic box (domain.type = "periodic") D is the periodic double layer
+             (warpcapsule/ewald.py StressletEwald: the same Ewald split as the single layer's), whose
+             unit density gives -8 pi (chi - phi) I, and the representation of a periodic flow with
+             viscosity lambda mu inside carries a mean-velocity term: with the box-mean disturbance
+             velocity zero (as at lambda = 1, Hasimoto's k = 0 convention), the reciprocal theorem in the
+             cell gives for x on a surface
+               (1 + lambda)/2 u = u_inf - SL_per[Delta f] + (1 - lambda)/(8 pi) PV DL_per[u]
+                                  - (1 - lambda) (1/V) sum_c int_{inside c} u dV,
+             PV DL_per[u] = sum_j (u_j - u_i) . T_per . n_j A_j + (-4 pi + 8 pi phi) u_i, and
+             int_inside u dV = int_S (y - y_c)(u . n) dS. So D~[w] = D_per[w] + (8 pi / V) Q w_i
+             - (8 pi / V) sum_j A_j (y_j - y_c)(w_j . n_j), Q = sum_j A_j (y_j - y_c) n_j^T (the discrete
+             phi V I, which makes a translation exact), enters the same equation. Rigid motions of a capsule
+             are in its kernel in the continuum (tests/test_periodic_lambda.py).
 
     vel = model.velocity()
     vel(x, u)                   u (n,) vec3 at positions x (n,) vec3, with the flow's current grad_u
@@ -168,6 +181,18 @@ class GMRESSolve(ExplicitSolve):
         self._tri_cap = np.searchsorted(model.mesh.capsule_tri_start, np.arange(tri.shape[0]), side="right") - 1
         self._rigid = []
         self.np_dtype = np.float64 if model.scalar.__name__ == "float64" else np.float32
+        self.periodic = model.scene.domain.type == "periodic"
+        self.dl_ewald = None
+        if self.periodic:  # the double layer's periodic sum (warpcapsule/ewald.py StressletEwald)
+            from ..ewald import StressletEwald
+
+            d = model.scene.domain
+            self.an = model.zeros(T.vec3, n)
+            self.box_volume = float(np.prod(d.box))
+            self.dl_ewald = StressletEwald(model.device, model.scalar, n, n, d.box, tol=d.ewald_tol,
+                                           rc=None if d.ewald_rc == "auto" else float(d.ewald_rc), pool=model.pool,
+                                           fourier=d.ewald_fourier)
+            self._dl_strain = 0.0
         self.last = None
         self.iterations = self.solves = self.iterations_total = 0
         self.residual = 0.0
@@ -175,8 +200,18 @@ class GMRESSolve(ExplicitSolve):
     @property
     def pass_names(self) -> list:
         names = [p for c in (self.forces, self.far, self.near, self.cross) if c is not None for p in c.passes]
-        dl = ["node_geometry", "dl_subtracted (GMRES)"] + (["dl_cross_near (GMRES)"] if self.cross is not None else [])
+        if self.periodic:
+            dl = ["node_geometry", "dl_wrap", "dl_unit_fourier", "dl_real_space (GMRES)", "dl_fourier (GMRES)"]
+        else:
+            dl = ["node_geometry", "dl_subtracted (GMRES)"]
+        dl += ["dl_cross_near (GMRES)"] if self.cross is not None else []
         return names + dl + (list(self.constraint.passes) if self.constraint else [])
+
+    def set_time(self, t: float):
+        super().set_time(t)
+        if self.dl_ewald is not None and self.far.strain != self._dl_strain:
+            self.dl_ewald.set_strain(self.far.strain)
+            self._dl_strain = self.far.strain
 
     def geometry(self, x):
         """The double layer's geometry at x: node areas and normals; with several capsules also each capsule's
@@ -188,7 +223,7 @@ class GMRESSolve(ExplicitSolve):
         A = m.arrays
         double_layer.launch_node_geometry(self.k_dl, x, A["tris"], A["tri_weight"], A["node_tri_start"], A["node_tri"],
                                           self.area, self.normal)
-        if m.n_capsules == 1:
+        if m.n_capsules == 1 and not self.periodic:
             return
         X = x.numpy().astype(np.float64)  # one host copy for the rigid modes and the edges
         area = self.area.numpy().astype(np.float64)
@@ -200,6 +235,8 @@ class GMRESSolve(ExplicitSolve):
             B = modes.reshape(-1, 6)  # (3 n_c, 6): translations and rotations about the centroid
             Wt = np.repeat(area[sl], 3)
             self._rigid.append((sl, B, np.linalg.solve(B.T @ (Wt[:, None] * B), (B * Wt[:, None]).T)))
+        if self.periodic:
+            self._periodic_geometry(x, X, area)
         if self.cross is not None:
             self.cross.bvh.update(x)
             t = m.mesh.triangles
@@ -208,12 +245,33 @@ class GMRESSolve(ExplicitSolve):
             # a triangle within reach * h (h <= the capsule's longest edge now) has its nearest point in this box
             self.dl_radius.assign((self.dl_near_rule[1] * h * 1.001).astype(np.float32))
 
+    def _periodic_geometry(self, x, X, area):
+        """The periodic double layer's geometry at x: its sum's wrapped positions and grid, the Fourier part
+        of a unit density M_i, and the inside-volume quadrature r_j A_j n_j (r from each capsule's centroid)
+        with its sum Q = sum_j A_j r_j n_j^T (the discrete sum_c V_c I; `double_layer`)."""
+        m = self.model
+        n = self.normal.numpy().astype(np.float64)
+        an = area[:, None] * n
+        self.an.assign(an.astype(self.np_dtype))
+        self.dl_ewald.prepare(x, x)
+        self.dl_ewald.unit(self.an)
+        r = np.empty_like(X)
+        for c in range(m.n_capsules):
+            sl = slice(int(m.mesh.capsule_node_start[c]), int(m.mesh.capsule_node_start[c + 1]))
+            r[sl] = X[sl] - np.average(X[sl], axis=0, weights=area[sl])
+        self._ran = r * area[:, None]
+        self._n = n
+        self._Q = self._ran.T @ n
+
     def rigid_free(self, w: np.ndarray) -> np.ndarray:
         """w less each capsule's rigid motion (its area-weighted least-squares projection onto the six modes).
         The double layer of a rigid motion of a capsule is zero outside it (and exactly zero on itself in the
         subtracted form), so D[w] = D[rigid_free(w)] in the continuum; the discrete rule between capsules only
         approaches that, and at large lambda the rigid modes' small eigenvalue 2 / (1 + lambda) would magnify
-        the difference (an independent review measured it), so the density goes in rigid-free."""
+        the difference (an independent review measured it), so the density goes in rigid-free. In the periodic
+        box the double layer of a capsule's rigid motion v is (8 pi / V) int_inside v dV outside it, not zero:
+        there it is the whole D~ (with the 8 pi phi and mean-velocity terms) that vanishes, on the capsule
+        and off it, and the projection is applied before all three."""
         w = np.array(w, dtype=np.float64, copy=True)
         for sl, B, P in self._rigid:
             wc = w[sl].reshape(-1)
@@ -226,28 +284,46 @@ class GMRESSolve(ExplicitSolve):
         triangles near a node (kernels/double_layer.py dl_cross_near; `near_count` the triangles per node)."""
         from ..kernels import double_layer
 
-        if self.model.n_capsules > 1:
+        if self.model.n_capsules > 1 or self.periodic:
             w = self.rigid_free(w)
         self.w.assign(w.astype(self.np_dtype))
-        double_layer.launch_dl_subtracted(self.k_dl, x, self.area, self.normal, self.w, self.dw, self.model.pool)
+        if self.periodic:
+            self.dl_ewald.apply(self.w, self.w, self.an, self.dw)
+        else:
+            double_layer.launch_dl_subtracted(self.k_dl, x, self.area, self.normal, self.w, self.dw, self.model.pool)
         if self.cross is not None:
             A = self.model.arrays
             double_layer.launch_dl_cross_near(self.k_dl, x, A["node_capsule"], self.cross.bvh.ids,
                                               self.cross.cap_tri_start, self.cap_node_start, self.dl_radius, A["tris"],
-                                              A["tri_weight"], self.area, self.normal, self.w, *self.dl_near_rule, self.dw,
-                                              self.near_count)
-        return self.dw.numpy().astype(np.float64)
+                                              A["tri_weight"], self.area, self.normal, self.w, *self.dl_near_rule,
+                                              self.cross.bvh, self.dw, self.near_count)
+        out = self.dw.numpy().astype(np.float64)
+        if self.periodic:
+            # the unit density's 8 pi phi I (the subtraction's share of the periodic identity, -4 pi + 8 pi phi, in
+            # its discrete form Q / V) and the mean-velocity term -(8 pi / V) sum_c int_c w dV (module docstring)
+            c = 8.0 * math.pi / self.box_volume
+            out += c * (w @ self._Q.T) - c * (self._ran.T @ np.einsum("ia,ia->i", w, self._n))
+        return out
 
     def __call__(self, x, u, grad_u=None):
-        from scipy.sparse.linalg import LinearOperator, gmres
-
         m = self.model
         self.forces.evaluate(x)
         self.far.evaluate(x, self.forces.outputs["tri_q"])
         self.near.evaluate(x, self.far.outputs["far"], m.flow.grad_u if grad_u is None else grad_u, self.coef, u)
         if self.cross is not None:  # several capsules: the single layer's near field between them
             self.cross.evaluate(x, self.coef, u)
-        b = self.scale * u.numpy().astype(np.float64).ravel()
+        sol = self.solve(x, self.scale * u.numpy().astype(np.float64).ravel())
+        u.assign(sol.reshape(m.n_nodes, 3).astype(self.np_dtype))
+        if self.constraint is not None:
+            self.constraint.project(x, u)
+        return u
+
+    def solve(self, x, b: np.ndarray) -> np.ndarray:
+        """The GMRES solve of (1 + kappa) u - (kappa / 4 pi) D[u] = b (b (3 n,) host) at positions x, warm-started
+        from the last solution; the solution (3 n,), before the volume constraint."""
+        from scipy.sparse.linalg import LinearOperator, gmres
+
+        m = self.model
         self.geometry(x)
         n = m.n_nodes
         kap = self.kappa
@@ -276,10 +352,7 @@ class GMRESSolve(ExplicitSolve):
                           f"{count[0]} iterations; numerics.gmres_tol = {self.tol:g})",
                           "a finer mesh or a smaller time step; lambda far from 1 conditions the system worse", "gmres")
         self.last = sol
-        u.assign(sol.reshape(n, 3).astype(self.np_dtype))
-        if self.constraint is not None:
-            self.constraint.project(x, u)
-        return u
+        return sol
 
 
 def build_solve(model, **kw):
