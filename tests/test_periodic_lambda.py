@@ -394,3 +394,15 @@ def test_fp32_periodic_solve_is_close_to_fp64(fourier):
         us[prec], v = velocity_at_rest(m)
         assert v.residual < (1e-8 if prec == "fp64" else 3e-6)
     assert np.abs(us["fp32"] - us["fp64"]).max() < 3e-6 * np.abs(us["fp64"]).max()
+
+
+def test_a_periodic_scene_runs_only_the_double_layer_it_needs():
+    """lambda = 1 in the box: no double layer; lambda != 1: the periodic sum's passes, not the free one's;
+    unbounded lambda != 1: no Ewald double layer."""
+    one = mdl.Model.from_scene(periodic_scene(5.0, lam=1.0)).velocity()
+    assert one.name == "explicit" and not any("dl_" in p for p in one.pass_names)
+    box = mdl.Model.from_scene(periodic_scene(5.0, lam=2.0)).velocity()
+    assert box.dl_ewald is not None and "dl_real_space (GMRES)" in box.pass_names
+    assert "dl_subtracted (GMRES)" not in box.pass_names
+    free = mdl.Model.from_scene(sc.from_dict({"flow": {"viscosity_ratio": 2.0}})).velocity()
+    assert free.dl_ewald is None and "dl_subtracted (GMRES)" in free.pass_names

@@ -181,8 +181,8 @@ class Ewald:
         z = lambda dt, n: wp.zeros(n, dtype=dt, device=device)  # noqa: E731
         vec3 = self.T.vec3
         self.frac_t, self.y_t, self.frac_s, self.y_s = z(vec3, n_targets), z(vec3, n_targets), z(vec3, n_sources), z(vec3, n_sources)
-        self.u_real, self.count = z(vec3, n_targets), z(wp.int32, n_targets)
-        self.u_four = z(vec3, n_targets)
+        self.count = z(wp.int32, n_targets)
+        self.u_four = z(vec3, n_targets) if self.fourier_method == "finufft" else None  # FINUFFT's part, uploaded
         ncell = max(8, min(128, int(round((n_sources / 4.0) ** (1.0 / 3.0)))))
         try:
             self.grid = wp.HashGrid(ncell, ncell, ncell, device=device, dtype=scalar)
@@ -404,6 +404,7 @@ class StressletEwald(Ewald):
     def __init__(self, device, scalar, n_targets: int, n_sources: int, box, tol: float = 1e-8,
                  rc: float | None = None, strain: float = 0.0, pool=None, fourier: str = "auto"):
         self.dl_mult = np.zeros(0)  # set by set_strain (FINUFFT) or allocated by _spectral_init
+        self._plans, self._plans_modes, self._points = {}, None, 0  # FINUFFT plans (_plan)
         super().__init__(device, scalar, n_targets, n_sources, box, tol=tol, rc=rc, strain=strain, pool=pool,
                          fourier=fourier)
         z = lambda n: wp.zeros(n, dtype=self.T.vec3, device=device)  # noqa: E731
@@ -434,6 +435,23 @@ class StressletEwald(Ewald):
         if self.fourier_method == "finufft":  # the NUFFT's points, in [-pi, pi), once per geometry
             self._fs = np.ascontiguousarray(2 * math.pi * (self.frac_s.numpy().astype(np.float64).T - 0.5))
             self._ft = np.ascontiguousarray(2 * math.pi * (self.frac_t.numpy().astype(np.float64).T - 0.5))
+            self._points += 1
+
+    def _plan(self, kind: int, n_trans: int):
+        """A FINUFFT plan (type 1 at the sources, type 2 at the targets) for n_trans vectors, kept while the mode
+        box is unchanged and given the points once per geometry: the GMRES products of one solve share them."""
+        if self._plans_modes != self.n_modes:
+            self._plans, self._plans_modes = {}, self.n_modes
+        key = (kind, n_trans)
+        if key not in self._plans:
+            self._plans[key] = [self.finufft.Plan(kind, self.n_modes, n_trans=n_trans, eps=max(self.tol, 1e-14),
+                                                  isign=-1 if kind == 1 else 1), -1]
+        plan = self._plans[key]
+        if plan[1] != self._points:
+            pts = self._fs if kind == 1 else self._ft
+            plan[0].setpts(pts[0], pts[1], pts[2])
+            plan[1] = self._points
+        return plan[0]
 
     # --- the Fourier part: spread / transform / multiply / back, for 3 or 6 source and output components
     def _spectral(self, sources, modes, outputs):
@@ -465,14 +483,12 @@ class StressletEwald(Ewald):
                               self.e3, g, out, self.pool)
 
     def _finufft(self, sources, modes, outputs):
-        fs, ft = self._fs, self._ft
-        eps = max(self.tol, 1e-14)
         c = np.ascontiguousarray(np.concatenate([q.numpy().astype(np.float64).T for q in sources])).astype(np.complex128)
-        F = self.finufft.nufft3d1(fs[0], fs[1], fs[2], c, n_modes=self.n_modes, eps=eps, isign=-1)
+        F = self._plan(1, c.shape[0]).execute(c)
         F = [F[3 * i:3 * i + 3] for i in range(len(sources))]
         kh = np.moveaxis(self.k_hat, -1, 0)
         U = np.ascontiguousarray(np.concatenate([np.stack(u) for u in modes(F, self.dl_mult, kh)]))
-        u = self.finufft.nufft3d2(ft[0], ft[1], ft[2], U, eps=eps, isign=1).real
+        u = self._plan(2, U.shape[0]).execute(U).real
         dt = np.float64 if self.scalar == wp.float64 else np.float32
         for i, out in enumerate(outputs):
             out.assign(np.ascontiguousarray(u[3 * i:3 * i + 3].T).astype(dt))
