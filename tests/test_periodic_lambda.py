@@ -16,14 +16,16 @@ import numpy as np
 import pytest
 from scipy.special import erfc
 
-pytest.importorskip("finufft")
-import warp as wp  # noqa: E402
+import warp as wp
 
-from warpcapsule import model as mdl  # noqa: E402
-from warpcapsule import scene as sc  # noqa: E402
-from warpcapsule.ewald import Lattice, StressletEwald  # noqa: E402
+from warpcapsule import model as mdl
+from warpcapsule import scene as sc
+from warpcapsule.ewald import Lattice, StressletEwald, installed
 
-FOURIERS = pytest.mark.parametrize("fourier", ["finufft", "spectral"])
+# FINUFFT's cases skip where it is missing (a GPU host: the spectral part there is PyTorch's FFT)
+FOURIERS = pytest.mark.parametrize("fourier", [
+    pytest.param("finufft", marks=pytest.mark.skipif(not installed("finufft"), reason="FINUFFT not installed")),
+    "spectral"])
 
 
 def arr(v, device):
