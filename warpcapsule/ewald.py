@@ -155,6 +155,8 @@ class Ewald:
     half the smallest face distance). `evaluate(xt, xs, q, out)` writes out = far (see the module
     docstring); `count` holds the real-space pairs per target of the last evaluation."""
 
+    stresslet = False  # StressletEwald: the double layer's multiplier (dl_mult) is kept with the Stokeslet's
+
     # the default cutoff's mean number of sources: the cost balance measured at 16k sources on the CPU
     # (one evaluation at tol 1e-8: 2.27, 0.88, 0.67, 0.81 s with 60, 120, 240, 480; 1e-6: 0.87, 0.50,
     # 0.49, 0.64 s), the real space's 27 image queries per node costing more than its pairs there
@@ -165,7 +167,6 @@ class Ewald:
         """pool: CPU threads for the real-space launch, the spread and the gather (warpcapsule/threads.py;
         FINUFFT and scipy.fft thread themselves). fourier: FOURIER (module docstring)."""
         self.fourier_method = resolve_fourier(fourier, device)
-        self.dl_mult = getattr(self, "dl_mult", None)  # StressletEwald's: the Fourier multiplier times |k|
         self.finufft = _finufft() if self.fourier_method == "finufft" else None
         self.device, self.scalar, self.pool = device, scalar, pool
         self.T = common.build(scalar).types
@@ -258,7 +259,7 @@ class Ewald:
         for c in range(3):  # into the arrays allocated once (a CUDA graph could replay them)
             self.k_hat[c] = k[c] * rk
         self.mult[...] = mult
-        if self.dl_mult is not None:
+        if self.stresslet:  # its multiplier: the Stokeslet's times |k|
             self.dl_mult[...] = mult / rk
 
     def set_strain(self, strain: float):
@@ -294,14 +295,24 @@ class Ewald:
         k /= k_abs[..., None]
         self.k_hat = k
         self.factor = factor
-        if self.dl_mult is not None:  # StressletEwald's multiplier: the Stokeslet's times |k|
+        if self.stresslet:  # its multiplier: the Stokeslet's times |k|
             self.dl_mult = factor * k_abs
+
+    def wrap(self, xt, xs):
+        """Targets and sources into the primary cell (frac_*, y_*) and the real space's grid over the sources
+        (targets that are the sources, xt is xs, are copied, not wrapped again)."""
+        k = self.k
+        kew.launch_wrap(k, xs, self.a_inv, self.a_mat, self.frac_s, self.y_s)
+        if xt is xs:
+            wp.copy(self.frac_t, self.frac_s)
+            wp.copy(self.y_t, self.y_s)
+        else:
+            kew.launch_wrap(k, xt, self.a_inv, self.a_mat, self.frac_t, self.y_t)
+        self.grid.build(self.y_s, self.rc)
 
     def real_space(self, xt, xs, q, out):
         k = self.k
-        kew.launch_wrap(k, xs, self.a_inv, self.a_mat, self.frac_s, self.y_s)
-        kew.launch_wrap(k, xt, self.a_inv, self.a_mat, self.frac_t, self.y_t)
-        self.grid.build(self.y_s, self.rc)
+        self.wrap(xt, xs)
         kew.launch_real_space(k, self.grid.id, self.y_t, self.frac_t, self.y_s, q, self.shifts, self.shift_n, self.widths,
                               self.scalar(self.xi), self.scalar(self.rc), out, self.count, self.pool)
 
@@ -401,9 +412,10 @@ class StressletEwald(Ewald):
     part M_i of a unit density at the targets (the subtraction's share); `apply(wt, ws, an, out)` the sum
     (at the positions, strengths an and M of the last prepare and unit)."""
 
+    stresslet = True
+
     def __init__(self, device, scalar, n_targets: int, n_sources: int, box, tol: float = 1e-8,
                  rc: float | None = None, strain: float = 0.0, pool=None, fourier: str = "auto"):
-        self.dl_mult = np.zeros(0)  # set by set_strain (FINUFFT) or allocated by _spectral_init
         self._plans, self._plans_modes, self._points = {}, None, 0  # FINUFFT plans (_plan)
         super().__init__(device, scalar, n_targets, n_sources, box, tol=tol, rc=rc, strain=strain, pool=pool,
                          fourier=fourier)
@@ -424,14 +436,7 @@ class StressletEwald(Ewald):
             self.dl_mult = np.empty_like(self.mult)
 
     def prepare(self, xt, xs):
-        k = self.k
-        kew.launch_wrap(k, xs, self.a_inv, self.a_mat, self.frac_s, self.y_s)
-        if xt is xs:  # the solve's: targets are the sources
-            wp.copy(self.frac_t, self.frac_s)
-            wp.copy(self.y_t, self.y_s)
-        else:
-            kew.launch_wrap(k, xt, self.a_inv, self.a_mat, self.frac_t, self.y_t)
-        self.grid.build(self.y_s, self.rc)
+        self.wrap(xt, xs)
         if self.fourier_method == "finufft":  # the NUFFT's points, in [-pi, pi), once per geometry
             self._fs = np.ascontiguousarray(2 * math.pi * (self.frac_s.numpy().astype(np.float64).T - 0.5))
             self._ft = np.ascontiguousarray(2 * math.pi * (self.frac_t.numpy().astype(np.float64).T - 0.5))
