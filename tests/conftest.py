@@ -7,6 +7,21 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 os.environ.setdefault("WARP_CACHE_PATH", str(ROOT / ".warp_cache"))
 
+
+def share_cores_among_workers():
+    """Under pytest-xdist (`-n auto`, the README's command) each worker takes its share of the cores, so
+    the runs' default numerics.threads = 0 (every core the process may use) does not put every worker's
+    thread pool on every core: worker k of n keeps cores k, k + n, ... (one each on a 2-core machine)."""
+    worker, count = os.environ.get("PYTEST_XDIST_WORKER", ""), os.environ.get("PYTEST_XDIST_WORKER_COUNT", "")
+    if not (worker.startswith("gw") and count.isdigit() and hasattr(os, "sched_setaffinity")):
+        return
+    cores = sorted(os.sched_getaffinity(0))
+    k, n = int(worker[2:]), int(count)
+    os.sched_setaffinity(0, cores[k::n] or [cores[k % len(cores)]])
+
+
+share_cores_among_workers()
+
 import pytest  # noqa: E402
 import warp as wp  # noqa: E402
 

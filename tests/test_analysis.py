@@ -94,3 +94,44 @@ def test_marker_period_of_a_rigid_rotation():
     phases = np.linspace(0, 2 * np.pi, 16, endpoint=False)
     angles = np.angle(np.exp(1j * (-0.5 * t[:, None] + phases[None, :])))
     np.testing.assert_allclose(analysis.marker_period(t, angles), 1.0, rtol=1e-10)
+
+
+def geodesic_sphere(s):
+    from warpcapsule import model as mdl
+    from warpcapsule import scene as sc
+
+    m = mdl.Model.from_scene(sc.from_dict({"capsule": {"mesh": "geodesic", "subdivisions": s}}))
+    X = np.asarray(m.mesh.X, np.float64)
+    return X / np.linalg.norm(X, axis=1)[:, None], np.asarray(m.mesh.triangles)  # nodes on the unit sphere
+
+
+@pytest.mark.parametrize("l0, m0", [(2, 0), (7, 3), (10, -4)])
+def test_shape_spectrum_of_a_perturbed_sphere(l0, m0):
+    """analysis.shape_spectrum: a sphere of radius 1.3 displaced radially by eps Y_lm (real, orthonormal)
+    has P_l = eps^2 / (4 pi R^2) at l alone: measured on geodesic s = 3 (l_max 13) to 1e-11 relative at
+    l and below 4e-6 of it elsewhere (the area centroid's shift); the unperturbed sphere's P_l, l >= 1,
+    below 1e-30."""
+    X, T = geodesic_sphere(3)
+    R0, eps = 1.3, 1e-3
+    th, ph = np.arccos(X[:, 2]), np.arctan2(X[:, 1], X[:, 0])
+    l, P, R = analysis.shape_spectrum(R0 * X, T)
+    assert l[-1] == 13 and abs(R - R0) < 1e-12 and P[1:].max() < 1e-28
+    Y = analysis.real_harmonics(l0, th, ph)[:, l0 * l0 + l0 + m0]
+    l, P, R = analysis.shape_spectrum(R0 * X * (1 + eps * Y)[:, None], T)
+    expect = (R0 * eps) ** 2 / (4 * np.pi * R ** 2)
+    np.testing.assert_allclose(P[l0], expect, rtol=1e-9)
+    assert np.delete(P, [0, l0]).max() < 1e-5 * expect
+
+
+def test_shape_spectrum_of_an_ellipsoid():
+    """An ellipsoid of semi-axes (1 + d, 1 - d, 1): even degrees only (point symmetry, odd below 1e-25 of
+    P_2), P_2 = 4 d^2 / 15 at first order (r = 1 + d sin^2 theta cos 2 phi + O(d^2), sin^2 theta cos 2 phi
+    = 4 (pi / 15)^(1/2) Y_22), within 2 d relative, and each even degree below the last by about d^2 up to
+    l = 10 (measured 0.44-0.73 d^2; beyond it the fp64 floor)."""
+    X, T = geodesic_sphere(4)
+    d = 1e-2
+    l, P, _ = analysis.shape_spectrum(X * np.array([1 + d, 1 - d, 1.0]), T)
+    np.testing.assert_allclose(P[2], 4 * d * d / 15, rtol=2 * d)
+    assert P[1::2].max() < 1e-25 * P[2]
+    ratios = P[4:12:2] / P[2:10:2]
+    assert np.all(ratios < 2 * d * d) and np.all(ratios > 0.2 * d * d), ratios

@@ -104,18 +104,23 @@ def test_stresslet_against_dense_sums_and_independent_of_the_split(device, strai
 
 @FOURIERS
 def test_stresslet_tolerance_sets_the_error(device, fourier):
-    """The error against a tight reference (tol 1e-13) falls with the tolerance and stays near it: measured
-    0.65-0.96 tol at 1e-4, 0.83-0.91 at 1e-6, 1.15-1.44 at 1e-8 (cutoffs 0.5 and 0.8, both Fourier parts)."""
+    """The error against a tight reference (tol 1e-14) falls with the tolerance and stays near it: measured
+    0.65-0.96 tol at 1e-4, 0.83-0.91 at 1e-6, 1.15-1.44 at 1e-8, 1.36-1.60 at 1e-10 (cutoffs 0.5 and 0.8,
+    both Fourier parts; the Stokeslet's 0.27-0.57: the multiplier's extra |k|, warpcapsule/ewald.py
+    StressletEwald), and a tenth of the tolerance brings it well below the tolerance asked (0.08-0.22 tol)."""
     rng = np.random.default_rng(11)
     box = (2.0, 2.0, 2.0)
     xs, xt = rng.uniform(0, 2, (60, 3)), rng.uniform(0, 2, (40, 3))
     ws, an, wt = rng.normal(size=(60, 3)), rng.normal(size=(60, 3)), rng.normal(size=(40, 3))
-    ref, _ = stresslet_sum(xt, wt, xs, ws, an, box, device, tol=1e-13, rc=0.9)
-    for tol in (1e-4, 1e-6, 1e-8):
+    ref, _ = stresslet_sum(xt, wt, xs, ws, an, box, device, tol=1e-14, rc=0.9)
+    for tol in (1e-4, 1e-6, 1e-8, 1e-10):
         for rc in (0.5, 0.8):
             u, _ = stresslet_sum(xt, wt, xs, ws, an, box, device, tol=tol, rc=rc, fourier=fourier)
             err = np.abs(u - ref).max() / np.abs(ref).max()
-            assert 0.1 * tol < err < 3 * tol, (tol, rc, err)
+            assert 0.5 * tol < err < 2 * tol, (tol, rc, err)
+            u, _ = stresslet_sum(xt, wt, xs, ws, an, box, device, tol=0.1 * tol, rc=rc, fourier=fourier)
+            err = np.abs(u - ref).max() / np.abs(ref).max()
+            assert err < 0.5 * tol, (tol, rc, err)
 
 
 def sphere(s):

@@ -110,6 +110,24 @@ def test_benchmark_part_c(tmp_path):
     assert "near field between capsules" in text and "far field" in text
 
 
+def test_wrinkles_script(tmp_path):
+    """scripts/wrinkles.py on geodesic s = 1 and 3 (a short run at G = 0.05 with bending): the spectra of
+    the late frames are written, s = 1 (42 nodes, l_max 2) reports no degrees above the smooth shape's,
+    s = 3 a falling even spectrum whose odd degrees are round-off (the point symmetry)."""
+    import csv
+
+    import wrinkles
+
+    wrinkles.main(["--cases", "neo-hookean:0.05:b0.003", "--meshes", "geodesic:1,geodesic:3", "--t-end", "0.5",
+                   "--window", "0.25", "--out", str(tmp_path)])
+    rows = list(csv.DictReader(open(tmp_path / "wrinkles.csv")))
+    assert [(r["mesh"], r["l_max"], r["frames"]) for r in rows] == [("geodesic:1", "2", "2"), ("geodesic:3", "13", "2")]
+    assert rows[0]["l_rise"] == "-1" and 6 <= int(rows[1]["l_rise"]) <= 12 and int(rows[1]["l_rise"]) % 2 == 0
+    assert 0 < float(rows[1]["decay"]) < 0.5 and float(rows[1]["odd_share"]) < 1e-12
+    spectra = list(csv.DictReader(open(tmp_path / "wrinkle_spectra.csv")))
+    assert len(spectra) == 3 + 14 and (tmp_path / "wrinkles.md").exists()
+
+
 def test_bending_benchmark_script(tmp_path):
     """A short run of the benchmark on geodesic s = 1, and its rerun reads the complete file instead of
     running again."""

@@ -76,6 +76,54 @@ def trace_geometry(pts: np.ndarray):
     return ang, tang, dl, cen
 
 
+def real_harmonics(l_max: int, theta: np.ndarray, phi: np.ndarray, l_min: int = 0) -> np.ndarray:
+    """The real orthonormal spherical harmonics of degree l_min..l_max at polar angles theta, azimuths phi:
+    an (n, (l_max + 1)^2 - l_min^2) matrix, columns ordered by l and m = -l..l within each (m < 0 the
+    sine, m > 0 the cosine harmonics, times sqrt 2)."""
+    from scipy import special
+
+    if hasattr(special, "sph_harm_y"):  # scipy >= 1.15 (sph_harm is gone from 1.17)
+        Y = lambda l, m: special.sph_harm_y(l, m, theta, phi)  # noqa: E731
+    else:
+        Y = lambda l, m: special.sph_harm(m, l, phi, theta)  # noqa: E731
+    cols = []
+    for l in range(l_min, l_max + 1):
+        for m in range(-l, l + 1):
+            y = Y(l, abs(m))
+            cols.append(y.real if m == 0 else math.sqrt(2.0) * (y.imag if m < 0 else y.real))
+    return np.stack(cols, axis=1)
+
+
+def shape_spectrum(x: np.ndarray, tris: np.ndarray, l_max: int | None = None):
+    """The shape's power per spherical-harmonic degree: the radial function r(omega) of the closed surface
+    (nodes x, triangles tris) about its area centroid, fitted by area-weighted least squares with the real
+    harmonics of degree <= l_max (default: the largest with (l_max + 1)^2 <= n / 3, which the nodes can
+    carry), P_l = sum_m c_lm^2 / (4 pi R^2) with R the mean radius (so a sphere of radius R + eps Y_lm
+    gives eps^2 / (4 pi R^2) at l). A smooth deformation fills the low degrees (an ellipsoid the even
+    ones, falling geometrically with the deformation); a wrinkle of wavelength w fills the degrees about
+    l (l + 1) = (2 pi R / w)^2, and grid-scale roughness the last few below l_max. Needs a star-shaped
+    surface about its centroid. Returns (l, P_l, R)."""
+    x = np.asarray(x, np.float64)
+    area = triangle_areas(x, tris)
+    w = np.zeros(len(x))
+    for k in range(3):
+        np.add.at(w, tris[:, k], area / 3.0)
+    c = (w[:, None] * x).sum(0) / w.sum()
+    d = x - c
+    r = np.linalg.norm(d, axis=1)
+    if l_max is None:
+        l_max = int(math.floor(math.sqrt(len(x) / 3.0))) - 1
+    theta = np.arccos(np.clip(d[:, 2] / r, -1.0, 1.0))
+    phi = np.arctan2(d[:, 1], d[:, 0])
+    A = real_harmonics(l_max, theta, phi)
+    sw = np.sqrt(w)
+    coef = np.linalg.lstsq(A * sw[:, None], r * sw, rcond=None)[0]
+    R = coef[0] / math.sqrt(4.0 * math.pi)
+    ls = np.arange(l_max + 1)
+    P = np.array([np.sum(coef[l * l:(l + 1) ** 2] ** 2) for l in ls]) / (4.0 * math.pi * R * R)
+    return ls, P, R
+
+
 class TriangleTensions:
     """Cauchy tensions (2.10), normals and principal stretches of the triangles the energy forces sum
     their energy over (EnergyForces.energy: the refined grid's with numerics.membrane_refine), on the

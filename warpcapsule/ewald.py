@@ -403,8 +403,16 @@ class StressletEwald(Ewald):
     T_abc = -delta_ac p_b + d_c S_ab + d_a S_cb = (delta_ab d_c + delta_ac d_b + delta_bc d_a) lap g - 2 d_a d_b d_c g,
     so Hasimoto's split of h splits T: T^F(k) the transform above times (1 + k^2/4 xi^2) exp(-k^2/4 xi^2), fully
     symmetric, and for the radial g^R (dg^R/dr = erfc(xi r)) with S^R = C_d I + C_rr r r, T^R = (C_d'/r + C_rr)
-    (delta r + ...) + 2 (C_rr'/r) r r r, which is the A, B of kernels/ewald.py (checked symbolically). Its
-    truncation error against a tight reference: 0.65-1.44 tol at tol 1e-4 to 1e-8 (tests/test_periodic_lambda.py). The k = 0 mode is left out, as for the Stokeslet: then a unit
+    (delta r + ...) + 2 (C_rr'/r) r r r, which is the A, B of kernels/ewald.py (checked symbolically).
+
+    Its error at the Stokeslet's split, against a tight reference: 0.65-1.44 tol at tol 1e-4 to 1e-8 and up
+    to 2.2 tol at 1e-11 (tests/test_periodic_lambda.py; the Stokeslet's 0.27-0.57), growing with s^2 = ln(1 / tol)
+    because the multiplier is the Stokeslet's times |k| (k_max r_c = 2 s^2). Splitting it at
+    tol / (s^2 / 4) instead measured 0.23-0.81 tol at 1e-4 to 1e-11 but made a lambda != 1 step in the box
+    1.6-1.75 times as long (642 nodes, box 4, tol 1e-8: 2121-2300 ms against 1211-1321; the FINUFFT grid
+    jumps a size), and tol / (s^2 / 10) 0.51-0.98 tol (FINUFFT; spectral 1.5 at 1e-10) at 1.25-1.3 times; so
+    the split is the Stokeslet's and domain.ewald_tol says so: for the double layer below tol, ask for a
+    tenth (0.08-0.22 tol measured). The k = 0 mode is left out, as for the Stokeslet: then a unit
     density on closed surfaces gives -8 pi (chi - phi) I, chi the indicator of their insides and phi their
     volume over the box's (tests/test_periodic_lambda.py).
 

@@ -144,24 +144,14 @@ def times_in_subspace(J: np.ndarray, Q: np.ndarray, overlap: float = 0.9) -> np.
     return np.sort(out)
 
 
-def real_harmonics(l: int, nhat: np.ndarray) -> list:
-    """The 2l + 1 real spherical harmonics of degree l at unit vectors nhat (unnormalised)."""
-    from scipy.special import lpmv
-
-    th = np.arccos(np.clip(nhat[:, 2], -1.0, 1.0))
-    ph = np.arctan2(nhat[:, 1], nhat[:, 0])
-    out = [lpmv(0, l, np.cos(th))]
-    for m in range(1, l + 1):
-        P = lpmv(m, l, np.cos(th))
-        out += [P * np.cos(m * ph), P * np.sin(m * ph)]
-    return out
-
-
 def mode_basis(X: np.ndarray, l: int, eps: float = 1e-6) -> np.ndarray:
     """Orthonormal columns spanning the degree-l shape fields Y n and grad_s Y (2 (2l + 1) of them) at
     the nodes X of a sphere (grad_s Y by central differences of Y(x / |x|), tangential by construction)."""
-    def harmonics(x):
-        return np.array(real_harmonics(l, x / np.linalg.norm(x, axis=1)[:, None]))
+    from .analysis import real_harmonics
+
+    def harmonics(x):  # (2l + 1, n)
+        r = np.linalg.norm(x, axis=1)
+        return real_harmonics(l, np.arccos(np.clip(x[:, 2] / r, -1.0, 1.0)), np.arctan2(x[:, 1], x[:, 0]), l_min=l).T
 
     n = X / np.linalg.norm(X, axis=1)[:, None]
     Ys = harmonics(X)
