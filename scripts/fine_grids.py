@@ -103,8 +103,8 @@ def run_case(case, mspec, t_end, device, out: Path) -> dict:
     if not p.exists():
         sim.Simulation(mdl.Model.from_scene(sc_, device=device), path=p).run()
     else:  # continue what was cut short; a completed run is kept, and so is a stop (a finding)
-        r0 = output.read_run(p)
-        if r0.status in ("running", "interrupted") or (r0.status == "completed" and r0.t[-1] < t_end - 1e-9):
+        r0 = output.read_run(p)  # a cut-short run that already reaches t_end is read as it is
+        if r0.status in ("running", "interrupted", "completed") and r0.t[-1] < t_end - 1e-9:
             sim.Simulation.resume(p, t_end=t_end, device=device).run()
     run = output.read_run(p)
     stored_trace(run, mspec)

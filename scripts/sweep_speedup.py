@@ -12,14 +12,13 @@ card with --workers-list larger than the card count).
 from __future__ import annotations
 
 import argparse
-import os
 import shutil
 import time
 from pathlib import Path
 
 import numpy as np
 
-from warpcapsule import sweep
+from warpcapsule import sweep, threads
 
 SWEEP = """
 description = "sweep speed-up: {n} spheres, seed law, G from 0.05 to 0.2"
@@ -47,7 +46,7 @@ def main(argv=None):
         a.points, a.grid, a.t_end = 4, "8,4", 0.2
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    cores = os.cpu_count() or 1
+    cores = threads.available_cores()
     workers = ([int(w) for w in a.workers_list.split(",")] if a.workers_list else
                sorted({1, 2, *(w for w in (4, 8, 16) if w <= cores), cores}))
     sw = sweep.load_sweep(text=SWEEP.format(n=a.points, grid=f"[{a.grid}]", t_end=a.t_end))

@@ -15,14 +15,18 @@ hump near l (l + 1) = (2 pi R / w)^2, grid-scale roughness a rise in the top deg
 give the largest P_l / P_(l-2) over even l >= 6 and where (above 1: the spectrum rises there), the
 top-quarter share the power of the top quarter of the degrees among those >= 6. Below either, the
 smooth shape's own power masks what it does not exceed: a wrinkle of rms amplitude below sqrt(P_l) R at
-degree l would not show (`mask` at l = 8, 10, 12). The geodesic mesh leaves its own imprint at about
-1e-11 in the degrees with icosahedral invariants (10, 12, 16, 18, ...): the floor.
+degree l would not show (`mask` at l = 8, 10, 12). Below about 1e-11 (G = 0.05) to 1e-12 (G = 0.0125) on
+s = 4 the spectrum flattens: the discretisation's own error in the deformed shape (the rest sphere reads
+1e-30), the floor.
 
 The estimates beside them: a sphere of bending modulus E_B = beta E h a^2 buckles under a compressive
 tension 2 (E_B E h)^(1/2) / a = 2 beta^(1/2) / G in units mu k a (Zoelly's, also the axially compressed
-cylinder's), at the wavelength 2 pi beta^(1/4) a; a flat plate under the run's most compressive tension
-T_min would wrinkle at 2 pi (kappa / |T_min|)^(1/2) with kappa = beta / G. Writes wrinkles.md, wrinkles.csv
-(the summary) and wrinkle_spectra.csv (P_l per run).
+cylinder's), at the wavelength 2 pi beta^(1/4) a; a free flat plate under the run's most compressive
+tension T_min < 0 can buckle at wavelengths down to 2 pi (kappa / |T_min|)^(1/2) with kappa = beta / G (units
+mu k a^3): a lower bound, not a selected wavelength (at the shell's threshold it is the shell's wavelength
+over 2^(1/2)). --at T ends the window at kt = T instead of each run's last frame, so runs of different
+lengths are compared over the same window. Writes wrinkles.md, wrinkles.csv (the summary, with D_inf,
+its late swing and theta_inf over the window of fine_grids.py, the last 2 kt) and wrinkle_spectra.csv (P_l per run).
 """
 
 from __future__ import annotations
@@ -40,13 +44,17 @@ from warpcapsule import model as mdl
 from fine_grids import run_case, write_csv
 
 
-def late_spectrum(path: Path, window: float, device: str):
-    """(l, P_l averaged over the frames of the last `window` kt, R, frames used)."""
+def late_spectrum(path: Path, window: float, device: str, at: float | None = None):
+    """(l, P_l averaged over the frames of the `window` kt ending at kt = `at` (default: the last frame), R,
+    frames used)."""
     run = output.read_run(path)
     m = mdl.Model.from_scene(run.scene, device=device)
     tris = np.asarray(m.mesh.triangles)
     ft = run.frames_t
-    use = np.flatnonzero(ft >= ft[-1] - window - 1e-9)
+    end = ft[-1] if at is None else at
+    if end > ft[-1] + 1e-9:
+        raise SystemExit(f"--at {at:g}: {path} has frames to kt = {ft[-1]:g} only")
+    use = np.flatnonzero((ft >= end - window - 1e-9) & (ft <= end + 1e-9))
     spectra, radii = [], []
     for k in use:
         l, P, R = analysis.shape_spectrum(run.frame("x", int(k)), tris)
@@ -58,10 +66,11 @@ def late_spectrum(path: Path, window: float, device: str):
 def summarise(case: str, mspec: str, row: dict, l, P, R, n_frames: int) -> dict:
     G = float(case.split(":")[1])
     beta = next((float(r[1:]) for r in case.split(":")[2:] if r.startswith("b")), 0.0)
-    T = abs(row["T_min_late"])
+    T = -row["T_min_late"]  # the most compressive tension's size (a plate estimate needs compression)
     nan = float("nan")
     out = dict(case=case, mesh=mspec, nodes=row["nodes"], status=row["status"], kt=round(row["t"], 3), frames=n_frames,
-               l_max=int(l[-1]), D_inf=row["D_inf"], T_min=row["T_min_late"],
+               l_max=int(l[-1]), D_inf=row["D_inf"], D_swing=row["D_spread"], theta_inf=row["theta_inf"],
+               T_min=row["T_min_late"],
                threshold=2 * math.sqrt(beta) / G, plate=2 * math.pi * math.sqrt(beta / G / T) if beta > 0 and T > 0 else nan,
                shell=2 * math.pi * beta ** 0.25 if beta > 0 else nan,
                decay=float(np.exp(np.mean(np.log(P[4:10:2] / P[2:8:2])))) if l[-1] >= 8 else nan,
@@ -85,6 +94,7 @@ def main(argv=None):
     ap.add_argument("--meshes", default="geodesic:2,geodesic:3")
     ap.add_argument("--t-end", type=float, default=10.0)
     ap.add_argument("--window", type=float, default=2.0, help="the late window (kt) the spectra are averaged over")
+    ap.add_argument("--at", type=float, default=None, help="end the window at this kt (default: each run's last frame)")
     ap.add_argument("--runs", default=None, help="where the run files are (default OUT/runs)")
     ap.add_argument("--out", default="wrinkles")
     a = ap.parse_args(argv)
@@ -97,7 +107,7 @@ def main(argv=None):
         for ms in a.meshes.split(","):
             row = run_case(case, ms, a.t_end, a.device, runs)
             p = runs / f"{case.replace(':', '_')}_{ms.replace(':', '_')}.h5"
-            l, P, R, nf = late_spectrum(p, a.window, a.device)
+            l, P, R, nf = late_spectrum(p, a.window, a.device, a.at)
             rows.append(summarise(case, ms, row, l, P, R, nf))
             spectra.append((case, ms, l, P))
             print(rows[-1], flush=True)
@@ -107,15 +117,18 @@ def main(argv=None):
         w.writerow(["case", "mesh", "l", "P_l"])
         for case, ms, l, P in spectra:
             w.writerows([case, ms, int(li), f"{pi:.6e}"] for li, pi in zip(l, P))
-    md = [f"# Wrinkles: the late shape's spectrum ({a.device}, dt = auto, to kt = {a.t_end:g}, "
-          f"averaged over the last {a.window:g} kt; columns: scripts/wrinkles.py)", "",
-          "| case | mesh | nodes | status | kt | l_max | D_inf | T_min (mu k a) | buckling tension 2 beta^1/2 / G | "
+    where = f"the last {a.window:g} kt" if a.at is None else f"kt {a.at - a.window:g}-{a.at:g}"
+    md = [f"# Wrinkles: the late shape's spectrum ({a.device}, dt = auto, runs to kt >= {a.t_end:g}, spectra averaged "
+          f"over {where}; D_inf, its swing and theta_inf over each run's last 2 kt; columns: scripts/wrinkles.py)", "",
+          "| case | mesh | nodes | status | kt | l_max | D_inf (swing) | theta_inf / pi | T_min (mu k a) | "
+          "buckling tension 2 beta^1/2 / G | "
           "decay | largest rise (at l) | top-quarter share | odd share | mask at l = 8, 10, 12 (a) | "
           "shell wavelength (a) | plate wavelength (a) | steps | wall s |",
-          "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+          "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:
         md.append(f"| {r['case']} | {r['mesh']} | {r['nodes']} | {r['status']} | {r['kt']:.2f} | {r['l_max']} | "
-                  f"{r['D_inf']:.4f} | {r['T_min']:.3g} | {r['threshold']:.3g} | {r['decay']:.3g} | "
+                  f"{r['D_inf']:.5f} ({r['D_swing']:.1e}) | {r['theta_inf']:.4f} | {r['T_min']:.3g} | {r['threshold']:.3g} | "
+                  f"{r['decay']:.3g} | "
                   f"{r['rise']:.3g} ({r['l_rise']}) | {r['top_share']:.2g} | {r['odd_share']:.1e} | "
                   f"{r['mask_8']:.1e}, {r['mask_10']:.1e}, {r['mask_12']:.1e} | {r['shell']:.3f} | {r['plate']:.3f} | "
                   f"{r['steps']} | {r['wall_s']:.0f} |")

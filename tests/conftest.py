@@ -17,7 +17,10 @@ def share_cores_among_workers():
         return
     cores = sorted(os.sched_getaffinity(0))
     k, n = int(worker[2:]), int(count)
-    os.sched_setaffinity(0, cores[k::n] or [cores[k % len(cores)]])
+    try:
+        os.sched_setaffinity(0, cores[k::n] or [cores[k % len(cores)]])
+    except OSError:  # a container that refuses it: the worker keeps every core
+        pass
 
 
 share_cores_among_workers()

@@ -108,9 +108,9 @@ def geodesic_sphere(s):
 @pytest.mark.parametrize("l0, m0", [(2, 0), (7, 3), (10, -4)])
 def test_shape_spectrum_of_a_perturbed_sphere(l0, m0):
     """analysis.shape_spectrum: a sphere of radius 1.3 displaced radially by eps Y_lm (real, orthonormal)
-    has P_l = eps^2 / (4 pi R^2) at l alone: measured on geodesic s = 3 (l_max 13) to 1e-11 relative at
+    has P_l = eps^2 / (4 pi R^2) at l alone: measured on geodesic s = 3 (l_max 13) to 2e-11 relative at
     l and below 4e-6 of it elsewhere (the area centroid's shift); the unperturbed sphere's P_l, l >= 1,
-    below 1e-30."""
+    1.6e-30 at most."""
     X, T = geodesic_sphere(3)
     R0, eps = 1.3, 1e-3
     th, ph = np.arccos(X[:, 2]), np.arctan2(X[:, 1], X[:, 0])
@@ -126,12 +126,13 @@ def test_shape_spectrum_of_a_perturbed_sphere(l0, m0):
 def test_shape_spectrum_of_an_ellipsoid():
     """An ellipsoid of semi-axes (1 + d, 1 - d, 1): even degrees only (point symmetry, odd below 1e-25 of
     P_2), P_2 = 4 d^2 / 15 at first order (r = 1 + d sin^2 theta cos 2 phi + O(d^2), sin^2 theta cos 2 phi
-    = 4 (pi / 15)^(1/2) Y_22), within 2 d relative, and each even degree below the last by about d^2 up to
-    l = 10 (measured 0.44-0.73 d^2; beyond it the fp64 floor)."""
+    = 4 (pi / 15)^(1/2) Y_22), within 2 d^2 relative (the O(d^2) term of r has no Y_2,+-2 part: measured
+    0.48 d^2), and each even degree below the last by about d^2 up to l = 10 (measured 0.44-0.73 d^2; beyond it
+    the fp64 floor)."""
     X, T = geodesic_sphere(4)
     d = 1e-2
     l, P, _ = analysis.shape_spectrum(X * np.array([1 + d, 1 - d, 1.0]), T)
-    np.testing.assert_allclose(P[2], 4 * d * d / 15, rtol=2 * d)
+    np.testing.assert_allclose(P[2], 4 * d * d / 15, rtol=2 * d * d)
     assert P[1::2].max() < 1e-25 * P[2]
     ratios = P[4:12:2] / P[2:10:2]
     assert np.all(ratios < 2 * d * d) and np.all(ratios > 0.2 * d * d), ratios

@@ -123,7 +123,8 @@ def test_wrinkles_script(tmp_path):
     rows = list(csv.DictReader(open(tmp_path / "wrinkles.csv")))
     assert [(r["mesh"], r["l_max"], r["frames"]) for r in rows] == [("geodesic:1", "2", "2"), ("geodesic:3", "13", "2")]
     assert rows[0]["l_rise"] == "-1" and 6 <= int(rows[1]["l_rise"]) <= 12 and int(rows[1]["l_rise"]) % 2 == 0
-    assert 0 < float(rows[1]["decay"]) < 0.5 and float(rows[1]["odd_share"]) < 1e-12
+    # measured: decay 0.0099 per two degrees, largest rise 0.18, odd share at round-off
+    assert 0 < float(rows[1]["decay"]) < 0.05 and float(rows[1]["rise"]) < 1 and float(rows[1]["odd_share"]) < 1e-12
     spectra = list(csv.DictReader(open(tmp_path / "wrinkle_spectra.csv")))
     assert len(spectra) == 3 + 14 and (tmp_path / "wrinkles.md").exists()
 

@@ -241,11 +241,12 @@ def test_resume_failed_points_all_rows_have_a_status_and_duplicates_are_refused(
     with pytest.raises(SceneError, match="same scene"):
         sweep.load_sweep(text='[axes]\n"time.t_end" = [1, 1.0]\n')
     (tmp_path / "fig6").mkdir()
+    cwd = os.getcwd()
     os.chdir(tmp_path)
     try:
         assert sweep.load_sweep("fig6").name == "fig6"
     finally:
-        os.chdir(os.path.dirname(__file__))
+        os.chdir(cwd)
 
 
 def test_error_names_the_whole_key():

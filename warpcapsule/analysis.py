@@ -116,8 +116,13 @@ def shape_spectrum(x: np.ndarray, tris: np.ndarray, l_max: int | None = None):
     theta = np.arccos(np.clip(d[:, 2] / r, -1.0, 1.0))
     phi = np.arctan2(d[:, 1], d[:, 0])
     A = real_harmonics(l_max, theta, phi)
-    sw = np.sqrt(w)
-    coef = np.linalg.lstsq(A * sw[:, None], r * sw, rcond=None)[0]
+    # the normal equations: with area weights the harmonics are nearly orthonormal (the Gram matrix is near
+    # 4 pi R^2 I, its condition number near 1), so Cholesky is as accurate as an SVD and far cheaper at
+    # s = 5 (10242 nodes, 3364 harmonics)
+    from scipy.linalg import cho_factor, cho_solve
+
+    Aw = A * w[:, None]
+    coef = cho_solve(cho_factor(Aw.T @ A), Aw.T @ r)
     R = coef[0] / math.sqrt(4.0 * math.pi)
     ls = np.arange(l_max + 1)
     P = np.array([np.sum(coef[l * l:(l + 1) ** 2] ** 2) for l in ls]) / (4.0 * math.pi * R * R)

@@ -223,8 +223,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "box": Key([8.0, 8.0, 8.0], list, "periodic: the box [Lx, Ly, Lz] (units a); y is the gradient direction",
                    check=_box),
         "ewald_tol": Key(1e-8, NUM, "periodic: the Ewald sum's relative truncation error (sets the splitting, the "
-                         "cutoff's error and the Fourier grid; measured 0.3-0.6 tol for the single layer, 0.7-1.5 tol "
-                         "for lambda != 1's double layer at 1e-4 to 1e-8)", check=_between(1e-14, 1e-2)),
+                         "cutoff's error and the Fourier grid; measured 0.3-0.6 tol for the single layer; for lambda != 1's "
+                         "double layer 0.7-1.5 tol at 1e-4 to 1e-8, up to 2.2 tol at 1e-11: a tenth of the tolerance "
+                         "gives 0.08-0.22 of it)", check=_between(1e-14, 1e-2)),
         "ewald_rc": Key("auto", (str, int, float), 'periodic: the real-space cutoff (units a), or "auto" (about 200 '
                         "sources within it, at most half the box's smallest width)", check=_ewald_rc),
         "ewald_fourier": Key("auto", str, 'periodic: the Fourier part of the Ewald sum: "finufft" (the non-uniform FFT '

@@ -50,7 +50,6 @@ import itertools
 import json
 import logging
 import math
-import os
 import re
 import time
 import uuid
@@ -458,7 +457,7 @@ def _cluster(workers: int | None, device: str):
             raise SceneError("--device cuda: this host has no CUDA device")
         n = workers or n_gpu
     else:
-        n = workers or (os.cpu_count() or 1)
+        n = workers or threads.available_cores()  # the cores this process may use (a batch job's share)
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                            silence_logs=40)
     return Client(cluster)
