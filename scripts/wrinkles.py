@@ -39,17 +39,15 @@ from pathlib import Path
 import numpy as np
 
 from warpcapsule import analysis, output
-from warpcapsule import model as mdl
 
 from fine_grids import run_case, write_csv
 
 
-def late_spectrum(path: Path, window: float, device: str, at: float | None = None):
+def late_spectrum(path: Path, window: float, at: float | None = None):
     """(l, P_l averaged over the frames of the `window` kt ending at kt = `at` (default: the last frame), R,
-    frames used)."""
+    frames used, the run's membrane)."""
     run = output.read_run(path)
-    m = mdl.Model.from_scene(run.scene, device=device)
-    tris = np.asarray(m.mesh.triangles)
+    tris, weight = run.mesh["triangles"], run.mesh["tri_weight"]
     ft = run.frames_t
     end = ft[-1] if at is None else at
     if end > ft[-1] + 1e-9:
@@ -57,15 +55,14 @@ def late_spectrum(path: Path, window: float, device: str, at: float | None = Non
     use = np.flatnonzero((ft >= end - window - 1e-9) & (ft <= end + 1e-9))
     spectra, radii = [], []
     for k in use:
-        l, P, R = analysis.shape_spectrum(run.frame("x", int(k)), tris)
+        l, P, R = analysis.shape_spectrum(run.frame("x", int(k)), tris, weight)
         spectra.append(P)
         radii.append(R)
-    return l, np.mean(spectra, axis=0), float(np.mean(radii)), len(use)
+    return l, np.mean(spectra, axis=0), float(np.mean(radii)), len(use), run.scene.membrane
 
 
-def summarise(case: str, mspec: str, row: dict, l, P, R, n_frames: int) -> dict:
-    G = float(case.split(":")[1])
-    beta = next((float(r[1:]) for r in case.split(":")[2:] if r.startswith("b")), 0.0)
+def summarise(case: str, mspec: str, row: dict, l, P, R, n_frames: int, membrane) -> dict:
+    G, beta = membrane.G, membrane.bending
     T = -row["T_min_late"]  # the most compressive tension's size (a plate estimate needs compression)
     nan = float("nan")
     out = dict(case=case, mesh=mspec, nodes=row["nodes"], status=row["status"], kt=round(row["t"], 3), frames=n_frames,
@@ -107,8 +104,8 @@ def main(argv=None):
         for ms in a.meshes.split(","):
             row = run_case(case, ms, a.t_end, a.device, runs)
             p = runs / f"{case.replace(':', '_')}_{ms.replace(':', '_')}.h5"
-            l, P, R, nf = late_spectrum(p, a.window, a.device, a.at)
-            rows.append(summarise(case, ms, row, l, P, R, nf))
+            l, P, R, nf, membrane = late_spectrum(p, a.window, a.at)
+            rows.append(summarise(case, ms, row, l, P, R, nf, membrane))
             spectra.append((case, ms, l, P))
             print(rows[-1], flush=True)
     write_csv(out / "wrinkles.csv", rows)

@@ -113,10 +113,9 @@ def test_shape_spectrum_of_a_perturbed_sphere(l0, m0):
     1.6e-30 at most."""
     X, T = geodesic_sphere(3)
     R0, eps = 1.3, 1e-3
-    th, ph = np.arccos(X[:, 2]), np.arctan2(X[:, 1], X[:, 0])
     l, P, R = analysis.shape_spectrum(R0 * X, T)
     assert l[-1] == 13 and abs(R - R0) < 1e-12 and P[1:].max() < 1e-28
-    Y = analysis.real_harmonics(l0, th, ph)[:, l0 * l0 + l0 + m0]
+    Y = analysis.real_harmonics(l0, X)[:, l0 * l0 + l0 + m0]
     l, P, R = analysis.shape_spectrum(R0 * X * (1 + eps * Y)[:, None], T)
     expect = (R0 * eps) ** 2 / (4 * np.pi * R ** 2)
     np.testing.assert_allclose(P[l0], expect, rtol=1e-9)

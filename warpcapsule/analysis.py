@@ -76,11 +76,14 @@ def trace_geometry(pts: np.ndarray):
     return ang, tang, dl, cen
 
 
-def real_harmonics(l_max: int, theta: np.ndarray, phi: np.ndarray, l_min: int = 0) -> np.ndarray:
-    """The real orthonormal spherical harmonics of degree l_min..l_max at polar angles theta, azimuths phi:
-    an (n, (l_max + 1)^2 - l_min^2) matrix, columns ordered by l and m = -l..l within each (m < 0 the
-    sine, m > 0 the cosine harmonics, times sqrt 2)."""
+def real_harmonics(l_max: int, d: np.ndarray, l_min: int = 0) -> np.ndarray:
+    """The real orthonormal spherical harmonics of degree l_min..l_max in the directions of the vectors d
+    (n, 3), any length: an (n, (l_max + 1)^2 - l_min^2) matrix, columns ordered by l and m = -l..l within
+    each (m < 0 the sine, m > 0 the cosine harmonics, times sqrt 2)."""
     from scipy import special
+
+    theta = np.arccos(np.clip(d[:, 2] / np.linalg.norm(d, axis=1), -1.0, 1.0))
+    phi = np.arctan2(d[:, 1], d[:, 0])
 
     if hasattr(special, "sph_harm_y"):  # scipy >= 1.15 (sph_harm is gone from 1.17)
         Y = lambda l, m: special.sph_harm_y(l, m, theta, phi)  # noqa: E731
@@ -94,9 +97,10 @@ def real_harmonics(l_max: int, theta: np.ndarray, phi: np.ndarray, l_min: int = 
     return np.stack(cols, axis=1)
 
 
-def shape_spectrum(x: np.ndarray, tris: np.ndarray, l_max: int | None = None):
+def shape_spectrum(x: np.ndarray, tris: np.ndarray, weight: np.ndarray | None = None, l_max: int | None = None):
     """The shape's power per spherical-harmonic degree: the radial function r(omega) of the closed surface
-    (nodes x, triangles tris) about its area centroid, fitted by area-weighted least squares with the real
+    (nodes x, triangles tris with their quadrature weights: the mesh's tri_weight, default 1) about its area
+    centroid, fitted by area-weighted least squares with the real
     harmonics of degree <= l_max (default: the largest with (l_max + 1)^2 <= n / 3, which the nodes can
     carry), P_l = sum_m c_lm^2 / (4 pi R^2) with R the mean radius (so a sphere of radius R + eps Y_lm
     gives eps^2 / (4 pi R^2) at l). A smooth deformation fills the low degrees (an ellipsoid the even
@@ -104,18 +108,13 @@ def shape_spectrum(x: np.ndarray, tris: np.ndarray, l_max: int | None = None):
     l (l + 1) = (2 pi R / w)^2, and grid-scale roughness the last few below l_max. Needs a star-shaped
     surface about its centroid. Returns (l, P_l, R)."""
     x = np.asarray(x, np.float64)
-    area = triangle_areas(x, tris)
-    w = np.zeros(len(x))
-    for k in range(3):
-        np.add.at(w, tris[:, k], area / 3.0)
+    w = dg.node_areas(x, tris, np.ones(len(tris)) if weight is None else weight)
     c = (w[:, None] * x).sum(0) / w.sum()
     d = x - c
     r = np.linalg.norm(d, axis=1)
     if l_max is None:
         l_max = int(math.floor(math.sqrt(len(x) / 3.0))) - 1
-    theta = np.arccos(np.clip(d[:, 2] / r, -1.0, 1.0))
-    phi = np.arctan2(d[:, 1], d[:, 0])
-    A = real_harmonics(l_max, theta, phi)
+    A = real_harmonics(l_max, d)
     # the normal equations: with area weights the harmonics are nearly orthonormal (the Gram matrix is near
     # 4 pi R^2 I, its condition number near 1), so Cholesky is as accurate as an SVD and far cheaper at
     # s = 5 (10242 nodes, 3364 harmonics)
@@ -259,10 +258,7 @@ class ParticleStress:
             np.add.at(SA, ecap, (ea[:, None, None]) * np.einsum("ei,ej->eij", ef, cen))
             Tn = forces.outputs["node_T"].numpy().astype(np.float64)  # the seed forces' own, at x
             tris = m.mesh.triangles
-            St = m.mesh.tri_weight * triangle_areas(x, tris)
-            An = np.zeros(m.n_nodes)
-            for k in range(3):
-                np.add.at(An, tris[:, k], St / 3.0)
+            An = dg.node_areas(x, tris, m.mesh.tri_weight)
             np.add.at(SB, m.mesh.node_capsule, An[:, None, None] * Tn)
         return SA, SB
 

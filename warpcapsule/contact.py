@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from .diagnostics import node_areas
 from .kernels import contact
 
 
@@ -132,12 +133,7 @@ class Repulsion:
         mesh, sc = model.mesh, model.scene
         self.k = contact.build(model.scalar)
         self.bvh = model.capsule_meshes
-        X, t = mesh.X * model.rest_scale, mesh.triangles
-        S = mesh.tri_weight * 0.5 * np.linalg.norm(np.cross(X[t[:, 1]] - X[t[:, 0]], X[t[:, 2]] - X[t[:, 0]]), axis=1)
-        area = np.zeros(model.n_nodes)
-        for j in range(3):
-            np.add.at(area, t[:, j], S / 3.0)
-        self.area = model.scalars(area)
+        self.area = model.scalars(node_areas(mesh.X * model.rest_scale, mesh.triangles, mesh.tri_weight))
         self.strength = model.scalars([sc.numerics.repulsion / m.G for m in sc.membranes()])
         self.delta = model.scalar(sc.numerics.repulsion_range)
 

@@ -121,6 +121,16 @@ def volume_area(x: np.ndarray, tris: np.ndarray, weight: np.ndarray, tri_start: 
     return V, S
 
 
+def node_areas(x: np.ndarray, tris: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """Each node's share of the surface: a third of the (weighted) area of every triangle it is a corner of."""
+    a, b, c = x[tris[:, 0]], x[tris[:, 1]], x[tris[:, 2]]
+    third = weight * np.linalg.norm(np.cross(b - a, c - a), axis=1) / 6.0
+    out = np.zeros(len(x))
+    for k in range(3):
+        np.add.at(out, tris[:, k], third)
+    return out
+
+
 def centroids(x: np.ndarray, tris, weight, tri_start):
     """Volume centroids per capsule."""
     a, b, c = x[tris[:, 0]], x[tris[:, 1]], x[tris[:, 2]]

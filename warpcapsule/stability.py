@@ -150,8 +150,7 @@ def mode_basis(X: np.ndarray, l: int, eps: float = 1e-6) -> np.ndarray:
     from .analysis import real_harmonics
 
     def harmonics(x):  # (2l + 1, n)
-        r = np.linalg.norm(x, axis=1)
-        return real_harmonics(l, np.arccos(np.clip(x[:, 2] / r, -1.0, 1.0)), np.arctan2(x[:, 1], x[:, 0]), l_min=l).T
+        return real_harmonics(l, x, l_min=l).T
 
     n = X / np.linalg.norm(X, axis=1)[:, None]
     Ys = harmonics(X)
