@@ -301,6 +301,45 @@ def test_spectral_parameters_and_choice(monkeypatch):
         ewald.resolve_fourier("fft", "cpu")
 
 
+@pytest.mark.parametrize("precision", ["fp64", "fp32"])
+def test_torch_fft_path_matches_scipy(precision):
+    """The spectral part's PyTorch path (the GPU's default: views of Warp's grids, multipliers built by
+    torch, in-place mode products) run on the CPU against the SciPy path, for the Stokeslet and the
+    stresslet (unit density and the full sum), at two strains of one sum: equal to round-off (measured
+    4e-16 in fp64, 2e-7 in fp32). Skips without PyTorch (CI); the GPU's stream is the one thing not run."""
+    pytest.importorskip("torch")
+    from warpcapsule.ewald import StressletEwald
+
+    sc, vec, rtol = (wp.float64, wp.vec3d, 1e-13) if precision == "fp64" else (wp.float32, wp.vec3f, 2e-6)
+    rng = np.random.default_rng(5)
+    box = (2.0, 1.6, 1.8)
+    xs, xt = rng.uniform(-1.0, 3.0, (50, 3)), rng.uniform(0, 2, (30, 3))
+    q, ws, an, wt = rng.normal(size=(50, 3)), rng.normal(size=(50, 3)), rng.normal(size=(50, 3)), rng.normal(size=(30, 3))
+    q -= q.mean(0)
+    A = lambda v: wp.array(np.asarray(v), dtype=vec, device="cpu")  # noqa: E731
+    got = {}
+    for fft in ("scipy", "torch"):
+        e = Ewald("cpu", sc, 30, 50, box, tol=1e-10, rc=0.6, fourier="spectral", strain=0.62, fft=fft)
+        assert (e.torch is not None) == (fft == "torch")
+        res = []
+        for strain in (0.62, 0.3):
+            e.set_strain(strain)
+            out = wp.zeros(30, dtype=vec, device="cpu")
+            e.evaluate(A(xt), A(xs), A(q), out)
+            res.append(out.numpy())
+        s = StressletEwald("cpu", sc, 30, 50, box, tol=1e-10, rc=0.6, fourier="spectral", strain=0.41, fft=fft)
+        s.prepare(A(xt), A(xs))
+        s.unit(A(an))
+        out = wp.zeros(30, dtype=vec, device="cpu")
+        s.apply(A(wt), A(ws), A(an), out)
+        got[fft] = res + [out.numpy(), s.md.numpy(), s.mo.numpy()]
+    for a, b in zip(got["scipy"], got["torch"]):
+        assert np.abs(a).max() > 0
+        np.testing.assert_allclose(b, a, atol=rtol * np.abs(a).max())
+    with pytest.raises(ValueError, match=r"fft = 'cufft'.*'scipy', 'torch'"):
+        Ewald("cpu", wp.float64, 3, 3, box, fourier="spectral", fft="cufft")
+
+
 def test_missing_finufft_is_named(monkeypatch):
     import builtins
 

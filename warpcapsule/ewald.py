@@ -48,6 +48,7 @@ current strain; recomputed with it).
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import math
 
@@ -61,6 +62,7 @@ from .kernels import ewald as kew
 
 
 FOURIER = ("auto", "finufft", "spectral")
+FFTS = ("scipy", "torch")  # the spectral part's FFT: scipy.fft (host arrays) or torch.fft (views of Warp's arrays)
 ETA = 0.5  # the spectral Ewald window's share of the Gaussian exp(-k^2 / 4 xi^2): sigma^2 = ETA / (4 xi^2)
 BETA = math.sqrt(4.0 / (ETA * (2.0 - ETA)))  # the grid's alias spacing over k_max (module docstring)
 
@@ -163,9 +165,15 @@ class Ewald:
     NEIGHBOURS = 200.0
 
     def __init__(self, device, scalar, n_targets: int, n_sources: int, box, tol: float = 1e-8,
-                 rc: float | None = None, strain: float = 0.0, pool=None, fourier: str = "auto"):
+                 rc: float | None = None, strain: float = 0.0, pool=None, fourier: str = "auto",
+                 fft: str | None = None):
         """pool: CPU threads for the real-space launch, the spread and the gather (warpcapsule/threads.py;
-        FINUFFT and scipy.fft thread themselves). fourier: FOURIER (module docstring)."""
+        FINUFFT and scipy.fft thread themselves). fourier: FOURIER (module docstring). fft: the spectral
+        part's FFT, FFTS; None is PyTorch's on a GPU and SciPy's on the CPU (PyTorch's on the CPU runs the
+        GPU's code path, its stream aside: tests/test_ewald.py compares the two)."""
+        if fft not in (None, *FFTS):
+            raise ValueError(f"fft = {fft!r}: must be None or one of {', '.join(repr(v) for v in FFTS)}")
+        self.fft = fft or ("torch" if wp.get_device(device).is_cuda else "scipy")
         self.fourier_method = resolve_fourier(fourier, device)
         self.finufft = _finufft() if self.fourier_method == "finufft" else None
         self.device, self.scalar, self.pool = device, scalar, pool
@@ -216,20 +224,26 @@ class Ewald:
         pz = self._half_width(m[2], Lz)
         tau = np.arange(-pz, pz + 1)
         self.e3 = wp.array(np.exp(-0.5 / self.sigma ** 2 * (tau * Lz / m[2]) ** 2), dtype=self.scalar, device=self.device)
-        self.torch = None  # PyTorch on a GPU (its FFT), NumPy and scipy.fft on the CPU
+        self.torch = None  # PyTorch (its FFT; the default on a GPU), else NumPy and scipy.fft
         half = (3, m[0], m[1], m[2] // 2 + 1)
-        if wp.get_device(self.device).is_cuda:
+        if self.fft == "torch":
             self.torch = torch = _torch()
             self.h_t, self.u_t = wp.to_torch(self.h_grid), wp.to_torch(self.u_grid)  # views, no copies
             # PyTorch's work on the Warp stream of the device (the one current when the sum is built), in order
-            # with the Warp launches, its allocations and frees too
-            self.torch_stream = wp.stream_to_torch(self.device)
-            with torch.cuda.stream(self.torch_stream):
+            # with the Warp launches, its allocations and frees too; on the CPU both run in call order
+            self.torch_stream = wp.stream_to_torch(self.device) if wp.get_device(self.device).is_cuda else None
+            with self._on_stream():
                 self.k_hat = torch.empty(half, dtype=self.h_t.dtype, device=self.h_t.device)
                 self.mult = torch.empty(half[1:], dtype=self.h_t.dtype, device=self.h_t.device)
         else:
             dt = np.float64 if self.scalar == wp.float64 else np.float32
             self.k_hat, self.mult = np.empty(half, dt), np.empty(half[1:], dt)
+
+    def _on_stream(self):
+        """PyTorch's work on Warp's stream (a GPU), or in call order (the CPU)."""
+        if self.torch_stream is None:
+            return contextlib.nullcontext()
+        return self.torch.cuda.stream(self.torch_stream)
 
     def _half_width(self, M: int, width: float) -> int:
         """The window's index half-width along an axis of M points and face distance `width`."""
@@ -274,7 +288,7 @@ class Ewald:
         if self.fourier_method == "spectral":
             self.p_vec = wp.vec3i(*[self._half_width(M, w) for M, w in zip(self.grid_m, lat.widths)])
             if self.torch is not None:  # on Warp's stream: the last evaluation may still read the old values
-                with self.torch.cuda.stream(self.torch_stream):
+                with self._on_stream():
                     self._spectral_multipliers(lat)
             else:
                 self._spectral_multipliers(lat)
@@ -340,7 +354,7 @@ class Ewald:
         axes = (1, 2, 3)
         if self.torch is not None:
             torch = self.torch
-            with torch.cuda.stream(self.torch_stream):
+            with self._on_stream():
                 F = torch.fft.rfftn(self.h_t, dim=axes)
                 kF = (self.k_hat * F).sum(0)
                 for c in range(3):  # F_c <- mult (F_c - k_c (k . F)), in place (F is the largest array)
@@ -423,10 +437,11 @@ class StressletEwald(Ewald):
     stresslet = True
 
     def __init__(self, device, scalar, n_targets: int, n_sources: int, box, tol: float = 1e-8,
-                 rc: float | None = None, strain: float = 0.0, pool=None, fourier: str = "auto"):
+                 rc: float | None = None, strain: float = 0.0, pool=None, fourier: str = "auto",
+                 fft: str | None = None):
         self._plans, self._plans_modes, self._points = {}, None, 0  # FINUFFT plans (_plan)
         super().__init__(device, scalar, n_targets, n_sources, box, tol=tol, rc=rc, strain=strain, pool=pool,
-                         fourier=fourier)
+                         fourier=fourier, fft=fft)
         z = lambda n: wp.zeros(n, dtype=self.T.vec3, device=device)  # noqa: E731
         self.sd, self.so = z(n_sources), z(n_sources)
         self.md, self.mo, self.four = z(n_targets), z(n_targets), z(n_targets)
@@ -438,7 +453,7 @@ class StressletEwald(Ewald):
         self.u_grid2 = wp.zeros((3, *m), dtype=self.scalar, device=self.device)
         if self.torch is not None:
             self.h_t2, self.u_t2 = wp.to_torch(self.h_grid2), wp.to_torch(self.u_grid2)
-            with self.torch.cuda.stream(self.torch_stream):
+            with self._on_stream():
                 self.dl_mult = self.torch.empty_like(self.mult)
         else:
             self.dl_mult = np.empty_like(self.mult)
@@ -481,7 +496,7 @@ class StressletEwald(Ewald):
         grids_out = [self.u_grid, self.u_grid2][:len(outputs)]
         if self.torch is not None:
             torch = self.torch
-            with torch.cuda.stream(self.torch_stream):
+            with self._on_stream():
                 F = [torch.fft.rfftn(t, dim=axes) for t in (self.h_t, self.h_t2)[:len(sources)]]
                 for U, t in zip(modes(F, self.dl_mult), (self.u_t, self.u_t2)):
                     t.copy_(torch.fft.irfftn(torch.stack(U), s=self.grid_m, dim=axes))
