@@ -74,3 +74,51 @@ def test_the_shear_rate_is_a_device_parameter(device):
         np.testing.assert_allclose(u.numpy()[:, 0], k * m.X[:, 1], atol=1e-13)
     vel(m.arrays["X"], u, m.flow.zero)
     np.testing.assert_allclose(u.numpy(), 0.0, atol=1e-13)
+
+
+def _host_reads(velocity, model, monkeypatch):
+    """How many times one velocity evaluation reads or writes a Warp array from the host (numpy, assign,
+    list: on a GPU each is a copy that a CUDA graph capture cannot hold)."""
+    calls = [0]
+    for name in ("numpy", "assign", "list"):
+        real = getattr(wp.array, name)
+
+        def spy(self, *a, _real=real, **k):
+            calls[0] += 1
+            return _real(self, *a, **k)
+
+        monkeypatch.setattr(wp.array, name, spy)
+    x = wp.array(model.X, dtype=model.types.vec3, device=model.device)
+    u = wp.zeros(model.n_nodes, dtype=model.types.vec3, device=model.device)
+    velocity(x, u)
+    velocity(x, u)  # the second evaluation: what a replayed step does (the first may set up)
+    monkeypatch.undo()
+    return calls[0]
+
+
+GEO2 = {"mesh": "geodesic", "subdivisions": 2}
+
+
+@pytest.mark.parametrize("scene, capturable", [
+    ({"capsule": GEO2}, True),
+    ({"capsule": {"grid": [8, 4]}, "membrane": {"forces": "seed"}}, True),
+    ({"capsule": GEO2, "membrane": {"bending": 0.01}}, True),
+    ({"capsule": GEO2, "flow": {"viscosity_ratio": 3.0}}, False),
+    ({"capsule": [{"center": [0, 0, 0], **GEO2}, {"center": [3, 0, 0], **GEO2}]}, False),
+    ({"capsule": GEO2, "domain": {"type": "periodic", "box": [4.0, 4.0, 4.0], "ewald_fourier": "spectral"}}, False),
+], ids=["one", "seed", "bending", "lambda3", "pair", "periodic"])
+def test_a_step_is_captured_only_where_it_is_device_work(scene, capturable, monkeypatch):
+    """Fixed steps on a GPU are captured as CUDA graphs where the solve says `capturable`; that must mean an
+    evaluation makes no host round trip (a capture would bake in a copy into freed host memory, or read
+    values not yet computed). Checked on the CPU by counting the host reads of two evaluations: none where
+    capturable; the GMRES solve (lambda != 1) reads its right-hand side, so it must not be captured."""
+    from warpcapsule import model as mdl
+
+    m = mdl.Model.from_scene(sc.from_dict(scene))
+    v = m.velocity()
+    assert v.capturable is capturable
+    reads = _host_reads(v, m, monkeypatch)
+    if capturable:
+        assert reads == 0
+    if isinstance(v, SOLVES.get("gmres")):
+        assert reads > 0

@@ -276,7 +276,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "threads": Key(0, int, "CPU threads of a run's all-pairs and near-field launches (0: every core the process may "
                        "use; 1: one); the results are identical to one thread's; a GPU ignores it",
                        check=lambda v: None if 0 <= v <= 1024 else "must be in 0..1024 (0: every core)"),
-        "cuda_graph": Key(True, bool, "fixed steps on a GPU: capture a step as a CUDA graph and replay it"),
+        "cuda_graph": Key(True, bool, "fixed steps on a GPU: capture a step as a CUDA graph and replay it, where a "
+                                       "step is device work alone (one capsule, lambda = 1, unbounded, no stabilized "
+                                       "bending step; elsewhere steps run eagerly)"),
         "smoothing": Key(False, bool, "seed's five-point smoothing along xi-lines after each step"),
         "smoothing_every": Key(1, int, "steps between smoothings (the filter shrinks an N-node ring by "
                                "(1 - cos(2 pi/N))^2 / 8 each time)", check=lambda v: None if v >= 1 else "must be >= 1"),

@@ -142,9 +142,7 @@ class Simulation:
         # fixed steps on a GPU replay a captured CUDA graph (one per step size; the flow is a device parameter)
         use_graph = (wp.get_device(model.device).is_cuda and sc.numerics.cuda_graph
                      and self.stepper.stabilizer is None  # the stabilizer's solve checks its residual on the host
-                     and not self.velocity.timed  # the Ewald sum resets its lattice (host arrays) at each stage's strain
-                     and getattr(self.velocity, "cross", None) is None  # the BVH refit is a host call
-                     and getattr(self.velocity.forces, "repulsion", None) is None)
+                     and self.velocity.capturable)  # device work alone (not GMRES, Ewald, BVH refits)
         self._graphs = {} if use_graph else None
         self._seen = set()
         self.outcome = []

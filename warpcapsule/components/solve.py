@@ -99,6 +99,13 @@ class ExplicitSolve(Component):
         """Whether an evaluation depends on the time itself (the periodic box's lattice moves with the strain)."""
         return hasattr(self.far, "set_time")
 
+    @property
+    def capturable(self) -> bool:
+        """Whether an evaluation is device work alone, so a step can be captured as a CUDA graph: not in the
+        periodic box (the Ewald sum resets its lattice, host arrays, at each stage's strain), nor with the
+        cross-capsule near field or the contact repulsion (their BVH refits are host calls)."""
+        return not self.timed and self.cross is None and getattr(self.forces, "repulsion", None) is None
+
     def set_time(self, t: float):
         if self.timed:
             self.far.set_time(t)
@@ -206,6 +213,11 @@ class GMRESSolve(ExplicitSolve):
             dl = ["node_geometry", "dl_subtracted (GMRES)"]
         dl += ["dl_cross_near (GMRES)"] if self.cross is not None else []
         return names + dl + (list(self.constraint.passes) if self.constraint else [])
+
+    @property
+    def capturable(self) -> bool:
+        """Never: the GMRES solve runs on the host (SciPy), reading the right-hand side and each product."""
+        return False
 
     def set_time(self, t: float):
         super().set_time(t)
