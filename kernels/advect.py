@@ -35,6 +35,7 @@ def build(scalar):
     vec3 = T.vec3
     sixteenth = scalar(1.0 / 16.0)
     sixth = scalar(1.0 / 6.0)
+    big = scalar(3.0e38)  # a non-finite norm's stand-in: finite in fp32 and fp64 (an error far above any tolerance)
 
     @wp.kernel(module="unique")
     def axpy(x: wp.array(dtype=vec3), h: scalar, k: wp.array(dtype=vec3), out: wp.array(dtype=vec3)):
@@ -111,9 +112,13 @@ def build(scalar):
 
     @wp.kernel(module="unique")
     def max_norm(v: wp.array(dtype=vec3), out: wp.array(dtype=scalar)):
-        """out[0] = max_i |v_i| (out zeroed before)."""
+        """out[0] = max_i |v_i| (out zeroed before); infinite where any |v_i| is not finite (max skips a NaN,
+        as fmax does: a NaN error estimate would read as zero and the step be accepted)."""
         i = wp.tid()
-        wp.atomic_max(out, 0, wp.length(v[i]))
+        n = wp.length(v[i])
+        if not wp.isfinite(n):
+            n = big
+        wp.atomic_max(out, 0, n)
 
     return SimpleNamespace(axpy=axpy, accumulate=accumulate, smooth_rings=smooth_rings, max_norm=max_norm,
                            volume_gradient=volume_gradient, volume_project=volume_project,

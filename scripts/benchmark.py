@@ -185,11 +185,11 @@ def part_a(device, cases, precisions, peaks, rows, use_torch, variants=False):
                 import torch
 
                 tdt = torch.float64 if prec == "fp64" else torch.float32
-                tt = torch.tensor(X, dtype=tdt, device="cuda")
-                ts = torch.tensor(S, dtype=tdt, device="cuda")
-                tq = torch.tensor(Q, dtype=tdt, device="cuda")
+                tdev = wp.device_to_torch(dev)  # the card the Warp run is on (--device cuda:N)
+                tt, ts, tq = (torch.tensor(v, dtype=tdt, device=tdev) for v in (X, S, Q))
+                tsync = lambda: torch.cuda.synchronize(tdev)  # noqa: E731
                 res = {}
-                t_o = timed(lambda: res.__setitem__("u", torch_all_pairs(tt, ts, tq)), torch.cuda.synchronize)
+                t_o = timed(lambda: res.__setitem__("u", torch_all_pairs(tt, ts, tq)), tsync)
                 u_o = res["u"].cpu().numpy().astype(np.float64)
                 other = "pytorch"
             elif not dev.is_cuda and n * ns <= 4e7:
@@ -217,7 +217,7 @@ def part_a(device, cases, precisions, peaks, rows, use_torch, variants=False):
             if dev.is_cuda and use_torch and n * ns <= TORCH_MAX_PAIRS and KEOPS.get("ok", True):
                 try:
                     res = {}
-                    t_k = timed(lambda: res.__setitem__("u", keops_all_pairs(tt, ts, tq)), torch.cuda.synchronize)
+                    t_k = timed(lambda: res.__setitem__("u", keops_all_pairs(tt, ts, tq)), tsync)
                     keops_ms = t_k * 1e3
                     keops_err = float(np.abs(u_w - res["u"].cpu().numpy()).max() / np.abs(u_w).max())
                 except Exception as e:  # pykeops absent or failing to build: say why, once

@@ -105,8 +105,10 @@ GEO2 = {"mesh": "geodesic", "subdivisions": 2}
     ({"capsule": GEO2, "membrane": {"bending": 0.01}}, True),
     ({"capsule": GEO2, "flow": {"viscosity_ratio": 3.0}}, False),
     ({"capsule": [{"center": [0, 0, 0], **GEO2}, {"center": [3, 0, 0], **GEO2}]}, False),
+    ({"capsule": [{"center": [0, 0, 0], **GEO2}, {"center": [3, 0, 0], **GEO2}], "numerics": {"cross_near": False}},
+     True),
     ({"capsule": GEO2, "domain": {"type": "periodic", "box": [4.0, 4.0, 4.0], "ewald_fourier": "spectral"}}, False),
-], ids=["one", "seed", "bending", "lambda3", "pair", "periodic"])
+], ids=["one", "seed", "bending", "lambda3", "pair", "pair-far-only", "periodic"])
 def test_a_step_is_captured_only_where_it_is_device_work(scene, capturable, monkeypatch):
     """Fixed steps on a GPU are captured as CUDA graphs where the solve says `capturable`; that must mean an
     evaluation makes no host round trip (a capture would bake in a copy into freed host memory, or read

@@ -340,6 +340,33 @@ def test_torch_fft_path_matches_scipy(precision):
         Ewald("cpu", wp.float64, 3, 3, box, fourier="spectral", fft="cufft")
 
 
+def test_the_gpu_choice_needs_a_cuda_build_of_torch(monkeypatch):
+    """On a GPU "auto" takes the spectral part only with a CUDA build of PyTorch (a CPU build imports but
+    cannot take Warp's GPU arrays: it raised a bare RuntimeError before), else FINUFFT, else a SceneError
+    that says so; asking for the spectral part on a GPU with a CPU build of torch names the cause."""
+    from warpcapsule import ewald
+    from warpcapsule.errors import SceneError
+
+    monkeypatch.setattr(ewald, "torch_with_cuda", lambda: True)
+    assert ewald._resolve("auto", cuda=True) == "spectral"
+    monkeypatch.setattr(ewald, "torch_with_cuda", lambda: False)
+    assert ewald._resolve("auto", cuda=True) == "finufft"
+    assert ewald._resolve("spectral", cuda=True) == "spectral"
+    real = ewald.importlib.util.find_spec
+    monkeypatch.setattr(ewald.importlib.util, "find_spec", lambda name, *a: None if name == "finufft" else real(name, *a))
+    with pytest.raises(SceneError, match="PyTorch with CUDA.*FINUFFT"):
+        ewald._resolve("auto", cuda=True)
+    monkeypatch.undo()
+    torch = pytest.importorskip("torch")
+    if torch.cuda.is_available():
+        assert ewald.torch_with_cuda()
+    else:
+        assert not ewald.torch_with_cuda()
+        with pytest.raises(SceneError, match=r"has no CUDA.*ewald_fourier = \"finufft\""):
+            ewald._torch(cuda=True)
+    assert ewald._torch(cuda=False) is torch
+
+
 def test_missing_finufft_is_named(monkeypatch):
     import builtins
 

@@ -172,3 +172,51 @@ def test_critical_G_bisection_logic(monkeypatch):
     assert lo < 0.37 <= hi and hi - lo < 0.9 / 2**6 + 1e-12
     with pytest.raises(ValueError, match="low end"):
         critical.bracket(sc.default(), 0.5, 1.0, log=lambda *_: None)
+
+
+@pytest.mark.parametrize("precision", ["fp64", "fp32"])
+def test_error_norm_of_a_non_finite_estimate_is_huge(precision):
+    """The adaptive step's error norm (kernels/advect.py max_norm): a NaN or an infinity anywhere gives a
+    value far above any tolerance (a float max skips NaN, as fmax does: it read as zero before)."""
+    from warpcapsule.kernels import advect
+
+    sc, vec = (wp.float64, wp.vec3d) if precision == "fp64" else (wp.float32, wp.vec3f)
+    k, out = advect.build(sc), wp.zeros(1, dtype=sc)
+    ones = np.ones((7, 3))
+    for bad in (np.nan, np.inf, -np.inf):
+        for where in ((0, 0), (3, 1), slice(None)):
+            v = ones.copy()
+            v[where] = bad
+            advect.launch_max_norm(k, wp.array(v, dtype=vec), out)
+            assert out.numpy()[0] > 1e38, (bad, where)
+    advect.launch_max_norm(k, wp.array(ones, dtype=vec), out)
+    np.testing.assert_allclose(out.numpy()[0], np.sqrt(3.0), rtol=1e-7)
+
+
+def test_adaptive_steps_reject_a_nan_stage(monkeypatch):
+    """A velocity that turns NaN mid-run (dt = "auto"): no step is accepted after it, the step collapses and
+    the run stops saying so, at the time of the last good step (it used to accept the NaN step with a zero
+    error estimate, grow the step five-fold and stop later at the non-finite check, past the failure)."""
+    from warpcapsule.components.solve import ExplicitSolve
+
+    m = make_model(**{"capsule.grid": [8, 4], "membrane.G": 0.1, "time.t_end": 1.0, "output.every": 10 ** 6})
+    s = simulation.Simulation(m)
+    real = ExplicitSolve.__call__
+    calls = [0]
+
+    def poisoned(self, x, u, grad_u=None):
+        real(self, x, u, grad_u)
+        calls[0] += 1
+        if calls[0] > 40:
+            u.fill_(wp.vec3d(np.nan, np.nan, np.nan))
+        return u
+
+    monkeypatch.setattr(ExplicitSolve, "__call__", poisoned)
+    accepted = []
+    real_accepted = simulation.Simulation._accepted
+    monkeypatch.setattr(simulation.Simulation, "_accepted",
+                        lambda self, h, t_new: (accepted.append((calls[0], t_new)), real_accepted(self, h, t_new))[1])
+    r = s.run()
+    assert r.status == "stopped" and "adaptive time step collapsed" in r.reason, r.reason
+    assert accepted and all(c <= 40 for c, _ in accepted)
+    assert r.t == pytest.approx(accepted[-1][1]) and np.isfinite(s.state.x.numpy()).all()

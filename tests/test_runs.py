@@ -138,3 +138,35 @@ def test_two_capsules_run_and_keep_their_volumes():
     np.testing.assert_allclose(r.final["volume"], 1.0, atol=1e-12)
     c = r.final["centroid"]
     assert c[0, 0] > 0.5 and c[1, 0] < -0.5  # advected by u = (y, 0, 0)
+
+
+@pytest.mark.parametrize("keys", [
+    {"capsule.mesh": "geodesic", "capsule.subdivisions": 2, "time.integrator": "rk2",
+     "flow.schedule": [[0.0, 1.0], [0.15, -2.0]]},
+    {"capsule.grid": [12, 6], "time.integrator": "rk4", "numerics.smoothing": True,
+     "numerics.smoothing_every": 3},
+], ids=["geodesic-schedule", "latlong-smoothing"])
+def test_graph_replayed_steps_equal_eager_steps(keys, monkeypatch):
+    """The CUDA-graph path of fixed steps (simulation.py _advance: the first step of a size eager, the second
+    captured, the rest replayed; the state's buffers swapped by reference around it), run on the CPU, where
+    Warp captures graphs too: the same positions as eager steps to 1e-14, under a shear-rate schedule (a
+    device parameter the graph reads) and with the five-point smoothing every third step (run eagerly)."""
+    replays = [0]
+    real = wp.capture_launch
+
+    def counted(g, *a, **k):
+        replays[0] += 1
+        return real(g, *a, **k)
+
+    monkeypatch.setattr(wp, "capture_launch", counted)
+    x = {}
+    for graph in (False, True):
+        m = make_model(**{"time.dt": 0.01, "time.t_end": 0.3, "time.check_dt": False, "numerics.threads": 1,
+                          "output.every": 10 ** 6, **keys})
+        s = simulation.Simulation(m)
+        if graph:
+            s._graphs = {}  # what a GPU run starts with (the CPU's own default is eager steps)
+        assert s.run().ok
+        x[graph] = s.state.x.numpy().copy()
+    assert replays[0] >= 15
+    np.testing.assert_allclose(x[True], x[False], rtol=0, atol=1e-14)

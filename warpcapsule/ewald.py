@@ -79,31 +79,48 @@ def installed(package: str) -> bool:
     return importlib.util.find_spec(package) is not None
 
 
+def torch_with_cuda() -> bool:
+    """Whether PyTorch is installed with CUDA (a CPU build imports but cannot take Warp's GPU arrays)."""
+    if not installed("torch"):
+        return False
+    import torch
+
+    return bool(torch.cuda.is_available())
+
+
 def resolve_fourier(fourier: str, device) -> str:
-    """"auto": spectral on a GPU where PyTorch is installed (its FFT; no host round trip), else FINUFFT
-    where it is installed, else spectral (on the CPU it needs only SciPy)."""
+    """"auto": spectral on a GPU where PyTorch with CUDA is installed (its FFT; no host round trip), else
+    FINUFFT where it is installed, else spectral (on the CPU it needs only SciPy)."""
+    return _resolve(fourier, wp.get_device(device).is_cuda)
+
+
+def _resolve(fourier: str, cuda: bool) -> str:
     if fourier not in FOURIER:
         raise SceneError(f"domain.ewald_fourier = {fourier!r}: must be one of {', '.join(repr(v) for v in FOURIER)}")
     if fourier != "auto":
         return fourier
-    cuda = wp.get_device(device).is_cuda
-    if cuda and installed(fourier_package("spectral", device)):
+    if cuda and torch_with_cuda():
         return "spectral"
     if installed("finufft"):
         return "finufft"
     if cuda:
-        raise SceneError('domain.type = "periodic" on a GPU needs PyTorch (domain.ewald_fourier = "spectral", its '
-                         'FFT) or FINUFFT ("finufft", on the host): pip install torch, or pip install '
-                         '"warpcapsule[periodic]"')
+        raise SceneError('domain.type = "periodic" on a GPU needs PyTorch with CUDA (domain.ewald_fourier = '
+                         '"spectral", its FFT) or FINUFFT ("finufft", on the host): pip install torch (a CUDA '
+                         'build), or pip install "warpcapsule[periodic]"')
     return "spectral"
 
 
-def _torch():
+def _torch(cuda: bool = False):
+    """PyTorch for the spectral part's FFT; on a GPU a CUDA build of it."""
     try:
         import torch
     except ImportError:
         raise SceneError('domain.ewald_fourier = "spectral" on a GPU takes its FFT from PyTorch (cuFFT): pip install '
                          'torch, or domain.ewald_fourier = "finufft" (the host NUFFT)') from None
+    if cuda and not torch.cuda.is_available():
+        raise SceneError(f'domain.ewald_fourier = "spectral" on a GPU takes its FFT from PyTorch (cuFFT), but this '
+                         f'PyTorch ({torch.__version__}) has no CUDA: install a CUDA build of torch, or use '
+                         f'domain.ewald_fourier = "finufft" (the host NUFFT)')
     return torch
 
 
@@ -171,9 +188,12 @@ class Ewald:
         FINUFFT and scipy.fft thread themselves). fourier: FOURIER (module docstring). fft: the spectral
         part's FFT, FFTS; None is PyTorch's on a GPU and SciPy's on the CPU (PyTorch's on the CPU runs the
         GPU's code path, its stream aside: tests/test_ewald.py compares the two)."""
+        cuda = wp.get_device(device).is_cuda
         if fft not in (None, *FFTS):
             raise ValueError(f"fft = {fft!r}: must be None or one of {', '.join(repr(v) for v in FFTS)}")
-        self.fft = fft or ("torch" if wp.get_device(device).is_cuda else "scipy")
+        if cuda and fft == "scipy":  # its grids are host arrays: .numpy() of a GPU array is a copy
+            raise ValueError(f"fft = 'scipy' runs on the host arrays of a CPU run; on {device} the FFT is PyTorch's")
+        self.fft = fft or ("torch" if cuda else "scipy")
         self.fourier_method = resolve_fourier(fourier, device)
         self.finufft = _finufft() if self.fourier_method == "finufft" else None
         self.device, self.scalar, self.pool = device, scalar, pool
@@ -227,7 +247,7 @@ class Ewald:
         self.torch = None  # PyTorch (its FFT; the default on a GPU), else NumPy and scipy.fft
         half = (3, m[0], m[1], m[2] // 2 + 1)
         if self.fft == "torch":
-            self.torch = torch = _torch()
+            self.torch = torch = _torch(wp.get_device(self.device).is_cuda)
             self.h_t, self.u_t = wp.to_torch(self.h_grid), wp.to_torch(self.u_grid)  # views, no copies
             # PyTorch's work on the Warp stream of the device (the one current when the sum is built), in order
             # with the Warp launches, its allocations and frees too; on the CPU both run in call order

@@ -277,8 +277,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
                        "use; 1: one); the results are identical to one thread's; a GPU ignores it",
                        check=lambda v: None if 0 <= v <= 1024 else "must be in 0..1024 (0: every core)"),
         "cuda_graph": Key(True, bool, "fixed steps on a GPU: capture a step as a CUDA graph and replay it, where a "
-                                       "step is device work alone (one capsule, lambda = 1, unbounded, no stabilized "
-                                       "bending step; elsewhere steps run eagerly)"),
+                                       "step is device work alone (lambda = 1, unbounded, no near field or repulsion "
+                                       "between capsules, no stabilized bending step; elsewhere steps run eagerly)"),
         "smoothing": Key(False, bool, "seed's five-point smoothing along xi-lines after each step"),
         "smoothing_every": Key(1, int, "steps between smoothings (the filter shrinks an N-node ring by "
                                "(1 - cos(2 pi/N))^2 / 8 each time)", check=lambda v: None if v >= 1 else "must be >= 1"),

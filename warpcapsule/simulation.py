@@ -18,7 +18,9 @@ the same steps as one never stopped. time.dt = "auto" steps adaptively with the 
 embedded error estimate (Bogacki-Shampine rk23): a step is accepted when the largest local error of
 a node position is below time.tol, the next step is 0.9 (tol/err)^(1/3) times this one (between 0.2
 and 5 times), and no step exceeds time.dt_max or 0.9 times the estimate of the explicit stability
-limit (stepper.explicit_dt_limit); the proposed step is the State's `h`.
+limit (stepper.explicit_dt_limit); the proposed step is the State's `h`. A non-finite error estimate
+(a stage that blew up) rejects the step at the smallest factor, so a lasting NaN collapses the step and
+stops the run at its last good step, saying so.
 """
 
 from __future__ import annotations

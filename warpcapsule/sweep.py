@@ -26,7 +26,8 @@ T_prime: output.tank_treading); nothing else is added.
 Each point writes DIR/points/<id>.h5, id = a hash of its resolved scene, the precision and the code
 (warpcapsule's version and a hash of its source, `code_version()`: a code change gives new ids, so a
 rerun never mixes results of two versions of the code): a rerun finds the file and skips a point that completed or stopped (a health
-check's stop is the point's deterministic outcome under that code, recorded with its reason), resumes
+check's stop is the point's outcome under that code, recorded with its reason: deterministic on the CPU; on a
+GPU the atomic sums' order can move a point right at a threshold), resumes
 one that was interrupted, failed or killed (warpcapsule resume), and runs afresh one whose file holds
 no complete frame or cannot be read. A point that fails records "failed" and its reason in the table
 and does not stop the sweep. DIR/summary.csv and DIR/summary.json (records: pandas.read_json) hold
