@@ -29,13 +29,16 @@ import warp as wp
 from . import common
 
 
+NONFINITE_NORM = 3.0e38  # max_norm's value where a norm is not finite: finite in fp32 and fp64, far above any tolerance
+
+
 @functools.cache
 def build(scalar):
     T = common.types(scalar)
     vec3 = T.vec3
     sixteenth = scalar(1.0 / 16.0)
     sixth = scalar(1.0 / 6.0)
-    big = scalar(3.0e38)  # a non-finite norm's stand-in: finite in fp32 and fp64 (an error far above any tolerance)
+    big = scalar(NONFINITE_NORM)
 
     @wp.kernel(module="unique")
     def axpy(x: wp.array(dtype=vec3), h: scalar, k: wp.array(dtype=vec3), out: wp.array(dtype=vec3)):

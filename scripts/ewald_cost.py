@@ -10,13 +10,15 @@ for each tolerance the wall time of one evaluation (median of --repeat, after a 
 split into the real-space kernel and the Fourier part (each of --fourier: FINUFFT on the host, or the
 spectral Ewald gridding and FFT on the device), and its error against the same sum at tolerance 1e-13 (largest over targets, relative to the largest velocity; up to --error-max
 sources). The all-pairs column times kernels/far_field.py's direct loop (the tiled kernel on a GPU) on the
-same points (the free-space sum: the cost to beat, not the same quantity). Writes ewald_cost.md/.csv
+same sources, at targets offset by half their mean spacing (the free-space sum: the cost to beat, not the
+same quantity). Writes ewald_cost.md/.csv
 with the growth exponent of each column (a least-squares fit of log time on log N).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from pathlib import Path
 
@@ -42,17 +44,20 @@ def timed(fn, repeat: int, device):
     return float(np.median(ts))
 
 
-def all_pairs(k_ff, xs, q, X, Q, u, dev, pool):
-    """The free-space all-pairs sum as runs launch it: the tiled kernel on a GPU (sources padded to whole
-    tiles, as components/far_field.py does), the direct loop on the CPU's threads."""
+def all_pairs(k_ff, xs, q, X, Q, u, dev, pool, spacing):
+    """The free-space all-pairs sum as runs launch it, at targets offset from the sources by half the mean
+    spacing (no target on a source: a run's nodes are never its quadrature points): the tiled kernel on a
+    GPU (sources padded to whole tiles, as components/far_field.py does), the direct loop on the CPU's
+    threads."""
+    xt = wp.array(xs + 0.5 * spacing / math.sqrt(3.0), dtype=wp.vec3d, device=dev)
     if not wp.get_device(dev).is_cuda:
-        return lambda: kff.launch_all_pairs(k_ff, X, X, Q, u, pool)
+        return lambda: kff.launch_all_pairs(k_ff, xt, X, Q, u, pool)
     n, nsp = len(xs), kff.padded(len(xs))
     sx = wp.array(np.vstack([xs, np.zeros((nsp - n, 3))]), dtype=wp.vec3d, device=dev)
     sq = wp.array(np.vstack([q, np.zeros((nsp - n, 3))]), dtype=wp.vec3d, device=dev)
     kff.launch_pad_sources(k_ff, sx, sq, n)
     plan = kff.TiledAllPairs(wp.float64, n, nsp, dev)
-    return lambda: plan(X, sx, sq, u)
+    return lambda: plan(xt, sx, sq, u)
 
 
 def main(argv=None):
@@ -78,8 +83,9 @@ def main(argv=None):
         if f not in ("finufft", "spectral"):
             raise SystemExit(f"--fourier {f!r}: finufft or spectral")
         need = ewald.fourier_package(f, dev)
-        if not ewald.installed(need):
-            print(f"--fourier {f}: left out ({need} is not installed here)", flush=True)
+        if not (ewald.torch_with_cuda() if need == "torch" else ewald.installed(need)):
+            print(f"--fourier {f}: left out ({need} is not installed here" + (" with CUDA" if need == "torch" else "") + ")",
+                  flush=True)
         else:
             fouriers.append(f)
     if not fouriers:
@@ -100,7 +106,7 @@ def main(argv=None):
             e = Ewald(dev, wp.float64, N, N, box, tol=1e-13, fourier=fouriers[0], pool=pool)
             e.evaluate(X, X, Q, u)
             ref = u.numpy() - e.self_term() * q
-        t_ap = timed(all_pairs(k_ff, xs, q, X, Q, u, dev, pool), 1 if N > 20000 else a.repeat, dev) \
+        t_ap = timed(all_pairs(k_ff, xs, q, X, Q, u, dev, pool, a.density ** (-1.0 / 3.0)), 1 if N > 20000 else a.repeat, dev) \
             if N <= a.all_pairs_max else float("nan")
         for tol, fourier in ((float(v), f) for v in a.tols.split(",") for f in fouriers):
             e = Ewald(dev, wp.float64, N, N, box, tol=tol, fourier=fourier, pool=pool)

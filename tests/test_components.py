@@ -76,51 +76,55 @@ def test_the_shear_rate_is_a_device_parameter(device):
     np.testing.assert_allclose(u.numpy(), 0.0, atol=1e-13)
 
 
-def _host_reads(velocity, model, monkeypatch):
-    """How many times one velocity evaluation reads or writes a Warp array from the host (numpy, assign,
-    list: on a GPU each is a copy that a CUDA graph capture cannot hold)."""
+def _host_calls(velocity, model, monkeypatch):
+    """How many host calls one velocity evaluation makes that a CUDA graph capture cannot hold: reads and
+    writes of Warp arrays from the host (numpy, assign, list: on a GPU each is a copy), BVH refits
+    (wp.Mesh.refit) and hash-grid builds (wp.HashGrid.build), both host-driven. Two evaluations: the second
+    is what a replayed step does (the first may set up)."""
     calls = [0]
-    for name in ("numpy", "assign", "list"):
-        real = getattr(wp.array, name)
+    targets = [(wp.array, n) for n in ("numpy", "assign", "list")] + [(wp.Mesh, "refit"), (wp.HashGrid, "build")]
+    for owner, name in targets:
+        real = getattr(owner, name)
 
         def spy(self, *a, _real=real, **k):
             calls[0] += 1
             return _real(self, *a, **k)
 
-        monkeypatch.setattr(wp.array, name, spy)
+        monkeypatch.setattr(owner, name, spy)
     x = wp.array(model.X, dtype=model.types.vec3, device=model.device)
     u = wp.zeros(model.n_nodes, dtype=model.types.vec3, device=model.device)
     velocity(x, u)
-    velocity(x, u)  # the second evaluation: what a replayed step does (the first may set up)
+    velocity(x, u)
     monkeypatch.undo()
     return calls[0]
 
 
 GEO2 = {"mesh": "geodesic", "subdivisions": 2}
+PAIR = [{"center": [0, 0, 0], **GEO2}, {"center": [3, 0, 0], **GEO2}]
 
 
 @pytest.mark.parametrize("scene, capturable", [
     ({"capsule": GEO2}, True),
     ({"capsule": {"grid": [8, 4]}, "membrane": {"forces": "seed"}}, True),
     ({"capsule": GEO2, "membrane": {"bending": 0.01}}, True),
+    ({"capsule": GEO2}, True),
     ({"capsule": GEO2, "flow": {"viscosity_ratio": 3.0}}, False),
-    ({"capsule": [{"center": [0, 0, 0], **GEO2}, {"center": [3, 0, 0], **GEO2}]}, False),
-    ({"capsule": [{"center": [0, 0, 0], **GEO2}, {"center": [3, 0, 0], **GEO2}], "numerics": {"cross_near": False}},
-     True),
+    ({"capsule": PAIR}, False),
+    ({"capsule": PAIR, "numerics": {"cross_near": False}}, True),
+    ({"capsule": PAIR, "numerics": {"cross_near": False, "repulsion": 1.0}}, False),
     ({"capsule": GEO2, "domain": {"type": "periodic", "box": [4.0, 4.0, 4.0], "ewald_fourier": "spectral"}}, False),
-], ids=["one", "seed", "bending", "lambda3", "pair", "pair-far-only", "periodic"])
-def test_a_step_is_captured_only_where_it_is_device_work(scene, capturable, monkeypatch):
+], ids=["one", "seed", "bending", "mixed", "lambda3", "pair", "pair-far-only", "pair-repulsion", "periodic"])
+def test_a_step_is_captured_only_where_it_is_device_work(scene, capturable, monkeypatch, request):
     """Fixed steps on a GPU are captured as CUDA graphs where the solve says `capturable`; that must mean an
-    evaluation makes no host round trip (a capture would bake in a copy into freed host memory, or read
-    values not yet computed). Checked on the CPU by counting the host reads of two evaluations: none where
-    capturable; the GMRES solve (lambda != 1) reads its right-hand side, so it must not be captured."""
+    evaluation makes no host call a capture cannot hold (it would bake in a copy into freed host memory, or
+    read values not yet computed). Checked on the CPU by counting those calls in two evaluations: none
+    where capturable, some in every scene that is not (GMRES's right-hand side, the BVH refit of the near
+    field or the repulsion between capsules, the periodic box's hash grid), so the count sees each one."""
     from warpcapsule import model as mdl
 
-    m = mdl.Model.from_scene(sc.from_dict(scene))
+    precision = "mixed" if request.node.callspec.id == "mixed" else "fp64"
+    m = mdl.Model.from_scene(sc.from_dict(scene), precision=precision)
     v = m.velocity()
     assert v.capturable is capturable
-    reads = _host_reads(v, m, monkeypatch)
-    if capturable:
-        assert reads == 0
-    if isinstance(v, SOLVES.get("gmres")):
-        assert reads > 0
+    calls = _host_calls(v, m, monkeypatch)
+    assert (calls == 0) is capturable, calls

@@ -14,7 +14,7 @@ from scipy.special import erfc
 pytest.importorskip("finufft")
 import warp as wp  # noqa: E402
 
-from warpcapsule.ewald import Ewald, Lattice  # noqa: E402
+from warpcapsule.ewald import Ewald, Lattice, torch_with_cuda  # noqa: E402
 
 HASIMOTO = 2.837297  # U / U_0 = 1 - 2.837297 a / L + 4.18879 (a / L)^3 - 27.4 (a / L)^6 (simple cubic)
 
@@ -24,8 +24,8 @@ def arr(v, device):
 
 
 def ewald_sum(xt, xs, q, box, device, strain=0.0, **kw):
-    if kw.get("fourier") == "spectral" and wp.get_device(device).is_cuda:
-        pytest.importorskip("torch")  # the spectral FFT on a GPU
+    if kw.get("fourier") == "spectral" and wp.get_device(device).is_cuda and not torch_with_cuda():
+        pytest.skip("the spectral FFT on a GPU needs a CUDA build of PyTorch")
     e = Ewald(device, wp.float64, len(xt), len(xs), box, strain=strain, **kw)
     out = wp.zeros(len(xt), dtype=wp.vec3d, device=device)
     e.evaluate(arr(xt, device), arr(xs, device), arr(q, device), out)
@@ -262,8 +262,8 @@ def test_near_the_lees_edwards_limit_against_dense_sums(device, fourier):
 def test_fp32_error(device, fourier):
     """fp32 (tol 1e-6) against the fp64 sum at 1e-12: measured on the CPU 2.3e-6 (FINUFFT, fp64 on the
     host) and 2.0e-6 (spectral, every pass in fp32)."""
-    if fourier == "spectral" and wp.get_device(device).is_cuda:
-        pytest.importorskip("torch")
+    if fourier == "spectral" and wp.get_device(device).is_cuda and not torch_with_cuda():
+        pytest.skip("the spectral FFT on a GPU needs a CUDA build of PyTorch")
     rng = np.random.default_rng(3)
     box = (2.0, 1.6, 1.8)
     xs, xt = rng.uniform(-1.0, 3.0, (100, 3)), rng.uniform(0, 2, (50, 3))
@@ -356,6 +356,16 @@ def test_the_gpu_choice_needs_a_cuda_build_of_torch(monkeypatch):
     monkeypatch.setattr(ewald.importlib.util, "find_spec", lambda name, *a: None if name == "finufft" else real(name, *a))
     with pytest.raises(SceneError, match="PyTorch with CUDA.*FINUFFT"):
         ewald._resolve("auto", cuda=True)
+    import builtins
+
+    real_import = builtins.__import__
+    monkeypatch.setattr(builtins, "__import__",
+                        lambda name, *a, **k: (_ for _ in ()).throw(ImportError(name)) if name == "torch"
+                        else real_import(name, *a, **k))
+    with pytest.raises(SceneError, match=r"fft = 'torch'.*pip install torch, or fft = 'scipy'"):
+        ewald._torch(cuda=False)
+    with pytest.raises(SceneError, match=r"on a GPU.*ewald_fourier = \"finufft\""):
+        ewald._torch(cuda=True)
     monkeypatch.undo()
     torch = pytest.importorskip("torch")
     if torch.cuda.is_available():

@@ -193,10 +193,11 @@ def test_error_norm_of_a_non_finite_estimate_is_huge(precision):
     np.testing.assert_allclose(out.numpy()[0], np.sqrt(3.0), rtol=1e-7)
 
 
-def test_adaptive_steps_reject_a_nan_stage(monkeypatch):
-    """A velocity that turns NaN mid-run (dt = "auto"): no step is accepted after it, the step collapses and
-    the run stops saying so, at the time of the last good step (it used to accept the NaN step with a zero
-    error estimate, grow the step five-fold and stop later at the non-finite check, past the failure)."""
+def test_adaptive_steps_stop_on_a_lasting_nan(monkeypatch):
+    """A velocity that turns NaN mid-run for good (dt = "auto"): no step is accepted after it, and after
+    NONFINITE_REJECTIONS smaller steps the run stops saying the state gives it, at the time of the last good
+    step (it used to accept the NaN step with a zero error estimate, grow the step five-fold and stop later
+    at the non-finite check, past the failure)."""
     from warpcapsule.components.solve import ExplicitSolve
 
     m = make_model(**{"capsule.grid": [8, 4], "membrane.G": 0.1, "time.t_end": 1.0, "output.every": 10 ** 6})
@@ -217,6 +218,29 @@ def test_adaptive_steps_reject_a_nan_stage(monkeypatch):
     monkeypatch.setattr(simulation.Simulation, "_accepted",
                         lambda self, h, t_new: (accepted.append((calls[0], t_new)), real_accepted(self, h, t_new))[1])
     r = s.run()
-    assert r.status == "stopped" and "adaptive time step collapsed" in r.reason, r.reason
+    assert r.status == "stopped" and "velocity is non-finite" in r.reason and "8 step sizes" in r.reason, r.reason
     assert accepted and all(c <= 40 for c, _ in accepted)
     assert r.t == pytest.approx(accepted[-1][1]) and np.isfinite(s.state.x.numpy()).all()
+    assert s.state.rejections == simulation.NONFINITE_REJECTIONS - 1
+
+
+def test_adaptive_steps_recover_from_a_stage_that_blows_up_at_a_large_step(monkeypatch):
+    """A step that gives NaN only when it is too large (as an explicit step beyond its stability limit
+    can): rejected and retried smaller, and the run completes with every accepted step below that size."""
+    m = make_model(**{"capsule.grid": [8, 4], "membrane.G": 0.1, "time.t_end": 0.5, "time.dt_max": 0.1,
+                      "output.every": 10 ** 6})
+    s = simulation.Simulation(m)
+    h_bad = 0.02
+    cls = type(s.stepper)
+    real = cls.step
+
+    def step(self, velocity, x, h, x_new):
+        real(self, velocity, x, h, x_new)
+        if h > h_bad:
+            x_new.fill_(wp.vec3d(np.nan, np.nan, np.nan))
+            self.err.fill_(wp.vec3d(np.nan, 0.0, 0.0))
+
+    monkeypatch.setattr(cls, "step", step)
+    r = s.run()
+    assert r.ok, r.reason
+    assert s.state.rejections > 0 and len(s.dt_history) == r.steps and max(s.dt_history) <= h_bad

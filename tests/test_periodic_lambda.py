@@ -20,7 +20,7 @@ import warp as wp
 
 from warpcapsule import model as mdl
 from warpcapsule import scene as sc
-from warpcapsule.ewald import Lattice, StressletEwald, installed
+from warpcapsule.ewald import Lattice, StressletEwald, installed, torch_with_cuda
 
 # FINUFFT's cases skip where it is missing (a GPU host: the spectral part there is PyTorch's FFT)
 FOURIERS = pytest.mark.parametrize("fourier", [
@@ -33,8 +33,8 @@ def arr(v, device):
 
 
 def stresslet_sum(xt, wt, xs, ws, an, box, device, strain=0.0, **kw):
-    if kw.get("fourier") == "spectral" and wp.get_device(device).is_cuda:
-        pytest.importorskip("torch")
+    if kw.get("fourier") == "spectral" and wp.get_device(device).is_cuda and not torch_with_cuda():
+        pytest.skip("the spectral FFT on a GPU needs a CUDA build of PyTorch")
     e = StressletEwald(device, wp.float64, len(xt), len(xs), box, strain=strain, **kw)
     e.prepare(arr(xt, device), arr(xs, device))
     e.unit(arr(an, device))

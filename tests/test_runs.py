@@ -164,9 +164,24 @@ def test_graph_replayed_steps_equal_eager_steps(keys, monkeypatch):
         m = make_model(**{"time.dt": 0.01, "time.t_end": 0.3, "time.check_dt": False, "numerics.threads": 1,
                           "output.every": 10 ** 6, **keys})
         s = simulation.Simulation(m)
+        assert s.graph_capable() and s._graphs is None  # the CPU's default: eager steps
         if graph:
-            s._graphs = {}  # what a GPU run starts with (the CPU's own default is eager steps)
+            s._graphs = {}  # what a GPU run starts with
         assert s.run().ok
         x[graph] = s.state.x.numpy().copy()
     assert replays[0] >= 15
     np.testing.assert_allclose(x[True], x[False], rtol=0, atol=1e-14)
+
+
+@pytest.mark.parametrize("keys, capable", [
+    ({}, True),
+    ({"numerics.cuda_graph": False}, False),
+    ({"membrane.bending": 0.01}, False),  # the stabilized bending step (the default with bending)
+    ({"membrane.bending": 0.01, "numerics.bending_step": "explicit", "time.dt": 1e-4}, True),
+    ({"flow.viscosity_ratio": 2.0}, False),
+])
+def test_which_runs_would_replay_graphs(keys, capable):
+    """The decision a GPU run makes (Simulation.graph_capable), read on the CPU."""
+    m = make_model(**{"capsule.mesh": "geodesic", "capsule.subdivisions": 2, "time.dt": 0.01, "time.check_dt": False,
+                      **keys})
+    assert simulation.Simulation(m).graph_capable() is capable

@@ -115,6 +115,9 @@ def _torch(cuda: bool = False):
     try:
         import torch
     except ImportError:
+        if not cuda:
+            raise SceneError("fft = 'torch' (the spectral part's FFT from PyTorch) needs PyTorch: pip install torch, "
+                             "or fft = 'scipy'") from None
         raise SceneError('domain.ewald_fourier = "spectral" on a GPU takes its FFT from PyTorch (cuFFT): pip install '
                          'torch, or domain.ewald_fourier = "finufft" (the host NUFFT)') from None
     if cuda and not torch.cuda.is_available():
@@ -191,10 +194,11 @@ class Ewald:
         cuda = wp.get_device(device).is_cuda
         if fft not in (None, *FFTS):
             raise ValueError(f"fft = {fft!r}: must be None or one of {', '.join(repr(v) for v in FFTS)}")
-        if cuda and fft == "scipy":  # its grids are host arrays: .numpy() of a GPU array is a copy
-            raise ValueError(f"fft = 'scipy' runs on the host arrays of a CPU run; on {device} the FFT is PyTorch's")
         self.fft = fft or ("torch" if cuda else "scipy")
         self.fourier_method = resolve_fourier(fourier, device)
+        if cuda and self.fft == "scipy" and self.fourier_method == "spectral":  # .numpy() of a GPU array is a copy
+            raise ValueError(f"fft = 'scipy' works on the host arrays of a CPU run; on {device} it must be None or "
+                             "'torch' (PyTorch's FFT on Warp's arrays)")
         self.finufft = _finufft() if self.fourier_method == "finufft" else None
         self.device, self.scalar, self.pool = device, scalar, pool
         self.T = common.build(scalar).types

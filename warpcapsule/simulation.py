@@ -19,8 +19,8 @@ embedded error estimate (Bogacki-Shampine rk23): a step is accepted when the lar
 a node position is below time.tol, the next step is 0.9 (tol/err)^(1/3) times this one (between 0.2
 and 5 times), and no step exceeds time.dt_max or 0.9 times the estimate of the explicit stability
 limit (stepper.explicit_dt_limit); the proposed step is the State's `h`. A non-finite error estimate
-(a stage that blew up) rejects the step at the smallest factor, so a lasting NaN collapses the step and
-stops the run at its last good step, saying so.
+(a stage that blew up) rejects the step at the smallest factor; one at NONFINITE_REJECTIONS step sizes in
+a row stops the run at its last good step, saying that the state, not the step, gives it.
 """
 
 from __future__ import annotations
@@ -47,6 +47,7 @@ from .state import State
 
 log = logging.getLogger(__name__)
 
+NONFINITE_REJECTIONS = 8  # adaptive steps: rejections in a row for a non-finite estimate before the stop (h / 0.2^8)
 HISTORY = ("t", "D_xy", "theta", "volume", "area", "umax", "sawtooth")
 
 
@@ -142,10 +143,7 @@ class Simulation:
         self._checked_step = -1
         self.dt_history = []
         # fixed steps on a GPU replay a captured CUDA graph (one per step size; the flow is a device parameter)
-        use_graph = (wp.get_device(model.device).is_cuda and sc.numerics.cuda_graph
-                     and self.stepper.stabilizer is None  # the stabilizer's solve checks its residual on the host
-                     and self.velocity.capturable)  # device work alone (not GMRES, Ewald, BVH refits)
-        self._graphs = {} if use_graph else None
+        self._graphs = {} if wp.get_device(model.device).is_cuda and self.graph_capable() else None
         self._seen = set()
         self.outcome = []
         self.history = {k: [] for k in HISTORY} if history is None else history
@@ -153,6 +151,12 @@ class Simulation:
         self._resumed = writer is not None
         self.last_frame = {}
         self._bar = None
+
+    def graph_capable(self) -> bool:
+        """Whether fixed steps may be captured as a CUDA graph (on a GPU): numerics.cuda_graph, no stabilized
+        bending step (its solve checks its residual on the host) and a solve that is device work alone
+        (components/solve.py `capturable`: not GMRES, the Ewald sum or BVH refits)."""
+        return bool(self.scene.numerics.cuda_graph and self.stepper.stabilizer is None and self.velocity.capturable)
 
     @property
     def t(self) -> float:
@@ -341,6 +345,7 @@ class Simulation:
         if st.h is None:
             st.h = min(h_cap, 0.1 * limit)
         err = self.model.zeros(self.model.scalar, 1)
+        nonfinite = 0  # consecutive steps rejected for a non-finite error estimate
         while st.t < b - 1e-12 * max(1.0, b):
             self._check_interrupt()
             h = st.h
@@ -351,9 +356,18 @@ class Simulation:
             self.stepper.step(self.velocity, st.x, hh, self.x_new)
             st.evaluations += self.tableau.stages
             advect.launch_max_norm(self.k_adv, self.stepper.err, err)
-            e = float(err.numpy()[0]) / tol
-            if not np.isfinite(e):
+            norm = float(err.numpy()[0])
+            e = norm / tol
+            if not np.isfinite(e) or norm >= 0.5 * advect.NONFINITE_NORM:  # a stage blew up (advect.max_norm)
+                nonfinite += 1
+                if nonfinite >= NONFINITE_REJECTIONS:
+                    raise StopRun(f"the velocity is non-finite from t = {st.t:.6g} at every step tried, down to "
+                                  f"{hh:.3g} ({nonfinite} step sizes): the state itself gives it, not the step",
+                                  "look at the last frames (a shape the health checks let through); a finer mesh "
+                                  "or a smaller time.tol", "nonfinite")
                 e = 1e6
+            else:
+                nonfinite = 0
             if e <= 1.0:
                 self._accept()
                 fac = 5.0 if e == 0 else min(5.0, max(0.2, 0.9 * e ** (-1.0 / order)))
