@@ -311,3 +311,15 @@ def launch_pad_sources(k, src_x, src_q, n_src):
     if n_pad > 0:
         wp.launch(k.pad_sources, dim=n_pad, device=src_x.device, inputs=[src_x, src_q, n_src])
 
+
+
+def tiled_sources(k, src_x, src_q):
+    """Copies of the sources padded to whole tiles (padded(n) entries, the tail far away with zero
+    strength), for a TiledAllPairs plan over sources held in unpadded arrays."""
+    n = src_x.shape[0]
+    sx = wp.zeros(padded(n), dtype=src_x.dtype, device=src_x.device)
+    sq = wp.zeros(padded(n), dtype=src_q.dtype, device=src_q.device)
+    wp.copy(sx, src_x, count=n)
+    wp.copy(sq, src_q, count=n)
+    launch_pad_sources(k, sx, sq, n)
+    return sx, sq

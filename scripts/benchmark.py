@@ -153,10 +153,9 @@ def part_a(device, cases, precisions, peaks, rows, use_torch, variants=False):
             tgt = wp.array(X, dtype=T.vec3, device=device)
             far = wp.zeros(n, dtype=T.vec3, device=device)
             if dev.is_cuda:
-                nsp = far_field.padded(ns)
-                sx = wp.array(np.vstack([S, np.zeros((nsp - ns, 3))]), dtype=T.vec3, device=device)
-                sq = wp.array(np.vstack([Q, np.zeros((nsp - ns, 3))]), dtype=T.vec3, device=device)
-                far_field.launch_pad_sources(k, sx, sq, ns)
+                sx, sq = far_field.tiled_sources(k, wp.array(S, dtype=T.vec3, device=device),
+                                                 wp.array(Q, dtype=T.vec3, device=device))
+                nsp = sx.shape[0]
                 plan = far_field.TiledAllPairs(scalar, n, nsp, device)
                 fn = lambda: plan(tgt, sx, sq, far)  # noqa: E731
                 kind = f"warp tiled (S={plan.splits})"

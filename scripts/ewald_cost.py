@@ -44,7 +44,7 @@ def timed(fn, repeat: int, device):
     return float(np.median(ts))
 
 
-def all_pairs(k_ff, xs, q, X, Q, u, dev, pool, spacing):
+def all_pairs(k_ff, xs, X, Q, u, dev, pool, spacing):
     """The free-space all-pairs sum as runs launch it, at targets offset from the sources by half the mean
     spacing (no target on a source: a run's nodes are never its quadrature points): the tiled kernel on a
     GPU (sources padded to whole tiles, as components/far_field.py does), the direct loop on the CPU's
@@ -52,11 +52,8 @@ def all_pairs(k_ff, xs, q, X, Q, u, dev, pool, spacing):
     xt = wp.array(xs + 0.5 * spacing / math.sqrt(3.0), dtype=wp.vec3d, device=dev)
     if not wp.get_device(dev).is_cuda:
         return lambda: kff.launch_all_pairs(k_ff, xt, X, Q, u, pool)
-    n, nsp = len(xs), kff.padded(len(xs))
-    sx = wp.array(np.vstack([xs, np.zeros((nsp - n, 3))]), dtype=wp.vec3d, device=dev)
-    sq = wp.array(np.vstack([q, np.zeros((nsp - n, 3))]), dtype=wp.vec3d, device=dev)
-    kff.launch_pad_sources(k_ff, sx, sq, n)
-    plan = kff.TiledAllPairs(wp.float64, n, nsp, dev)
+    sx, sq = kff.tiled_sources(k_ff, X, Q)
+    plan = kff.TiledAllPairs(wp.float64, len(xs), sx.shape[0], dev)
     return lambda: plan(xt, sx, sq, u)
 
 
@@ -82,8 +79,8 @@ def main(argv=None):
     for f in a.fourier.split(","):  # leave out a Fourier part whose package this machine lacks, saying so
         if f not in ("finufft", "spectral"):
             raise SystemExit(f"--fourier {f!r}: finufft or spectral")
-        need = ewald.fourier_package(f, dev)
-        if not (ewald.torch_with_cuda() if need == "torch" else ewald.installed(need)):
+        if not ewald.fourier_available(f, wp.get_device(dev).is_cuda):
+            need = ewald.fourier_package(f, dev)
             print(f"--fourier {f}: left out ({need} is not installed here" + (" with CUDA" if need == "torch" else "") + ")",
                   flush=True)
         else:
@@ -106,7 +103,7 @@ def main(argv=None):
             e = Ewald(dev, wp.float64, N, N, box, tol=1e-13, fourier=fouriers[0], pool=pool)
             e.evaluate(X, X, Q, u)
             ref = u.numpy() - e.self_term() * q
-        t_ap = timed(all_pairs(k_ff, xs, q, X, Q, u, dev, pool, a.density ** (-1.0 / 3.0)), 1 if N > 20000 else a.repeat, dev) \
+        t_ap = timed(all_pairs(k_ff, xs, X, Q, u, dev, pool, a.density ** (-1.0 / 3.0)), 1 if N > 20000 else a.repeat, dev) \
             if N <= a.all_pairs_max else float("nan")
         for tol, fourier in ((float(v), f) for v in a.tols.split(",") for f in fouriers):
             e = Ewald(dev, wp.float64, N, N, box, tol=tol, fourier=fourier, pool=pool)

@@ -159,10 +159,9 @@ def test_far_field_variants_equal_the_simple_loop(device, precision, per_thread,
     far_field.launch_all_pairs(k, tgt, wp.array(S, dtype=vec3, device=device),
                                   wp.array(Q, dtype=vec3, device=device), far)
     u_loop = far.numpy().astype(np.float64)
-    nsp = far_field.padded(ns)
-    sx = wp.array(np.vstack([S, np.zeros((nsp - ns, 3))]), dtype=vec3, device=device)
-    sq = wp.array(np.vstack([Q, np.zeros((nsp - ns, 3))]), dtype=vec3, device=device)
-    far_field.launch_pad_sources(k, sx, sq, ns)
+    sx, sq = far_field.tiled_sources(k, wp.array(S, dtype=vec3, device=device), wp.array(Q, dtype=vec3, device=device))
+    nsp = sx.shape[0]
+    assert nsp == far_field.padded(ns) == 1024
     plan = far_field.TiledAllPairs(scalar, n, nsp, device, per_thread=per_thread, rsqrt=rsqrt)
     assert plan.splits > 1
     plan(tgt, sx, sq, far)

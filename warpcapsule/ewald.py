@@ -88,6 +88,14 @@ def torch_with_cuda() -> bool:
     return bool(torch.cuda.is_available())
 
 
+def fourier_available(fourier: str, cuda: bool) -> bool:
+    """Whether a Fourier part can run: FINUFFT installed; the spectral part's FFT, PyTorch with CUDA on a GPU
+    (fourier_package), SciPy's on the CPU (always there)."""
+    if fourier == "finufft":
+        return installed("finufft")
+    return torch_with_cuda() if cuda else True
+
+
 def resolve_fourier(fourier: str, device) -> str:
     """"auto": spectral on a GPU where PyTorch with CUDA is installed (its FFT; no host round trip), else
     FINUFFT where it is installed, else spectral (on the CPU it needs only SciPy)."""
@@ -99,9 +107,9 @@ def _resolve(fourier: str, cuda: bool) -> str:
         raise SceneError(f"domain.ewald_fourier = {fourier!r}: must be one of {', '.join(repr(v) for v in FOURIER)}")
     if fourier != "auto":
         return fourier
-    if cuda and torch_with_cuda():
+    if cuda and fourier_available("spectral", cuda):
         return "spectral"
-    if installed("finufft"):
+    if fourier_available("finufft", cuda):
         return "finufft"
     if cuda:
         raise SceneError('domain.type = "periodic" on a GPU needs PyTorch with CUDA (domain.ewald_fourier = '
@@ -191,7 +199,7 @@ class Ewald:
         FINUFFT and scipy.fft thread themselves). fourier: FOURIER (module docstring). fft: the spectral
         part's FFT, FFTS; None is PyTorch's on a GPU and SciPy's on the CPU (PyTorch's on the CPU runs the
         GPU's code path, its stream aside: tests/test_ewald.py compares the two)."""
-        cuda = wp.get_device(device).is_cuda
+        self.cuda = cuda = wp.get_device(device).is_cuda
         if fft not in (None, *FFTS):
             raise ValueError(f"fft = {fft!r}: must be None or one of {', '.join(repr(v) for v in FFTS)}")
         self.fft = fft or ("torch" if cuda else "scipy")
@@ -249,13 +257,15 @@ class Ewald:
         tau = np.arange(-pz, pz + 1)
         self.e3 = wp.array(np.exp(-0.5 / self.sigma ** 2 * (tau * Lz / m[2]) ** 2), dtype=self.scalar, device=self.device)
         self.torch = None  # PyTorch (its FFT; the default on a GPU), else NumPy and scipy.fft
+        self.torch_stream = None  # Warp's stream, as PyTorch's (a GPU)
         half = (3, m[0], m[1], m[2] // 2 + 1)
         if self.fft == "torch":
-            self.torch = torch = _torch(wp.get_device(self.device).is_cuda)
+            self.torch = torch = _torch(self.cuda)
             self.h_t, self.u_t = wp.to_torch(self.h_grid), wp.to_torch(self.u_grid)  # views, no copies
             # PyTorch's work on the Warp stream of the device (the one current when the sum is built), in order
             # with the Warp launches, its allocations and frees too; on the CPU both run in call order
-            self.torch_stream = wp.stream_to_torch(self.device) if wp.get_device(self.device).is_cuda else None
+            if self.cuda:
+                self.torch_stream = wp.stream_to_torch(self.device)
             with self._on_stream():
                 self.k_hat = torch.empty(half, dtype=self.h_t.dtype, device=self.h_t.device)
                 self.mult = torch.empty(half[1:], dtype=self.h_t.dtype, device=self.h_t.device)
@@ -264,7 +274,7 @@ class Ewald:
             self.k_hat, self.mult = np.empty(half, dt), np.empty(half[1:], dt)
 
     def _on_stream(self):
-        """PyTorch's work on Warp's stream (a GPU), or in call order (the CPU)."""
+        """PyTorch's work on Warp's stream (a GPU), or in call order (the CPU, and NumPy's work anywhere)."""
         if self.torch_stream is None:
             return contextlib.nullcontext()
         return self.torch.cuda.stream(self.torch_stream)
@@ -311,10 +321,7 @@ class Ewald:
         self.a_inv = self.T.mat33(*lat.A_inv.ravel())
         if self.fourier_method == "spectral":
             self.p_vec = wp.vec3i(*[self._half_width(M, w) for M, w in zip(self.grid_m, lat.widths)])
-            if self.torch is not None:  # on Warp's stream: the last evaluation may still read the old values
-                with self._on_stream():
-                    self._spectral_multipliers(lat)
-            else:
+            with self._on_stream():  # on Warp's stream: the last evaluation may still read the old values
                 self._spectral_multipliers(lat)
             return
         nmax = [int(math.ceil(self.kmax * np.linalg.norm(a) / (2 * math.pi))) for a in lat.A]

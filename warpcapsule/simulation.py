@@ -358,7 +358,7 @@ class Simulation:
             advect.launch_max_norm(self.k_adv, self.stepper.err, err)
             norm = float(err.numpy()[0])
             e = norm / tol
-            if not np.isfinite(e) or norm >= 0.5 * advect.NONFINITE_NORM:  # a stage blew up (advect.max_norm)
+            if norm >= 0.5 * advect.NONFINITE_NORM:  # a stage blew up (advect.max_norm: a non-finite norm's value)
                 nonfinite += 1
                 if nonfinite >= NONFINITE_REJECTIONS:
                     raise StopRun(f"the velocity is non-finite from t = {st.t:.6g} at every step tried, down to "
