@@ -2,7 +2,10 @@
 
 Nodes are Lagrangian markers: dx/dt = u(x) with u the interface velocity (2.1), which already
 contains u_inf. Explicit Runge-Kutta stages are built from `axpy` (out = x + h k) and `accumulate`
-(out += h k).
+(out += h k); the stepper's `axpy_dt`/`accumulate_dt` take h = dt c with the step size dt a device
+parameter (a one-element fp64 array) and the tableau's c a launch constant, so a captured CUDA graph
+replays any step size with the bits of an eager step (dt c in fp64, then rounded to the run's precision,
+as the host would).
 
 Smoothing: after a step the ring nodes (xi-lines) are repositioned by the five-point formula of
 Longuet-Higgins & Cokelet (1976),
@@ -49,6 +52,18 @@ def build(scalar):
     def accumulate(out: wp.array(dtype=vec3), h: scalar, k: wp.array(dtype=vec3)):
         i = wp.tid()
         out[i] = out[i] + k[i] * h
+
+    @wp.kernel(module="unique")
+    def axpy_dt(x: wp.array(dtype=vec3), dt: wp.array(dtype=wp.float64), c: wp.float64, k: wp.array(dtype=vec3),
+                out: wp.array(dtype=vec3)):
+        i = wp.tid()
+        out[i] = x[i] + k[i] * scalar(dt[0] * c)
+
+    @wp.kernel(module="unique")
+    def accumulate_dt(out: wp.array(dtype=vec3), dt: wp.array(dtype=wp.float64), c: wp.float64,
+                      k: wp.array(dtype=vec3)):
+        i = wp.tid()
+        out[i] = out[i] + k[i] * scalar(dt[0] * c)
 
     @wp.kernel(module="unique")
     def smooth_rings(x: wp.array(dtype=vec3), xi_p: wp.array(dtype=int), xi_m: wp.array(dtype=int),
@@ -123,7 +138,8 @@ def build(scalar):
             n = big
         wp.atomic_max(out, 0, n)
 
-    return SimpleNamespace(axpy=axpy, accumulate=accumulate, smooth_rings=smooth_rings, max_norm=max_norm,
+    return SimpleNamespace(axpy=axpy, accumulate=accumulate, axpy_dt=axpy_dt, accumulate_dt=accumulate_dt,
+                           smooth_rings=smooth_rings, max_norm=max_norm,
                            volume_gradient=volume_gradient, volume_project=volume_project,
                            capsule_volume=capsule_volume, volume_restore=volume_restore)
 
@@ -134,6 +150,16 @@ def launch_axpy(k, x, h, v, out):
 
 def launch_accumulate(k, out, h, v):
     wp.launch(k.accumulate, dim=out.shape[0], device=out.device, inputs=[out, h, v])
+
+
+def launch_axpy_dt(k, x, dt, c, v, out):
+    """out = x + (dt[0] c) v, dt a one-element fp64 device array, c a Python float."""
+    wp.launch(k.axpy_dt, dim=x.shape[0], device=x.device, inputs=[x, dt, wp.float64(c), v], outputs=[out])
+
+
+def launch_accumulate_dt(k, out, dt, c, v):
+    """out += (dt[0] c) v."""
+    wp.launch(k.accumulate_dt, dim=out.shape[0], device=out.device, inputs=[out, dt, wp.float64(c), v])
 
 
 def launch_smooth_rings(k, x, xi_p, xi_m, out):

@@ -422,7 +422,7 @@ def test_dilute_box_runs_like_the_unbounded_capsule(tmp_path):
         assert s.run().status == "completed"
         runs[name] = output.read_run(tmp_path / f"{name}.h5")
         if name == "box":
-            assert abs(s.velocity.far.strain - 0.6) < 1e-12 and s._graphs is None
+            assert abs(s.velocity.far.strain - 0.6) < 1e-12 and not s._replay
     D = {k: np.asarray(r.D_xy) for k, r in runs.items()}
     np.testing.assert_allclose(D["box"], D["free"], rtol=1e-2, atol=1e-4)
     dg = runs["box"].diagnostics

@@ -142,35 +142,40 @@ def test_two_capsules_run_and_keep_their_volumes():
 
 @pytest.mark.parametrize("keys", [
     {"capsule.mesh": "geodesic", "capsule.subdivisions": 2, "time.integrator": "rk2",
-     "flow.schedule": [[0.0, 1.0], [0.15, -2.0]]},
+     "flow.schedule": [[0.0, 1.0], [0.155, -2.0]]},
     {"capsule.grid": [12, 6], "time.integrator": "rk4", "numerics.smoothing": True,
      "numerics.smoothing_every": 3},
 ], ids=["geodesic-schedule", "latlong-smoothing"])
 def test_graph_replayed_steps_equal_eager_steps(keys, monkeypatch):
-    """The CUDA-graph path of fixed steps (simulation.py _advance: the first step of a size eager, the second
-    captured, the rest replayed; the state's buffers swapped by reference around it), run on the CPU, where
-    Warp captures graphs too: the same positions as eager steps to 1e-14, under a shear-rate schedule (a
-    device parameter the graph reads) and with the five-point smoothing every third step (run eagerly)."""
-    replays = [0]
-    real = wp.capture_launch
+    """The CUDA-graph path of fixed steps (simulation.py _advance: the first step eager, the second captured,
+    the rest replayed, whatever their size; the state's buffers swapped by reference around it), run on the
+    CPU, where Warp captures graphs too: one graph, and the same positions as eager steps bit for bit, under a
+    shear-rate schedule (a device parameter the graph reads) whose breakpoint at 0.155 makes a half step and
+    steps that differ from 0.01 in the last bits, and with the five-point smoothing every third step (eager)."""
+    replays, captures = [0], [0]
+    real_launch, real_capture = wp.capture_launch, wp.ScopedCapture
 
     def counted(g, *a, **k):
         replays[0] += 1
-        return real(g, *a, **k)
+        return real_launch(g, *a, **k)
+
+    def counted_capture(*a, **k):
+        captures[0] += 1
+        return real_capture(*a, **k)
 
     monkeypatch.setattr(wp, "capture_launch", counted)
+    monkeypatch.setattr(wp, "ScopedCapture", counted_capture)
     x = {}
     for graph in (False, True):
         m = make_model(**{"time.dt": 0.01, "time.t_end": 0.3, "time.check_dt": False, "numerics.threads": 1,
                           "output.every": 10 ** 6, **keys})
         s = simulation.Simulation(m)
-        assert s.graph_capable() and s._graphs is None  # the CPU's default: eager steps
-        if graph:
-            s._graphs = {}  # what a GPU run starts with
+        assert s.graph_capable() and not s._replay  # the CPU's default: eager steps
+        s._replay = graph  # what a GPU run does
         assert s.run().ok
         x[graph] = s.state.x.numpy().copy()
-    assert replays[0] >= 15
-    np.testing.assert_allclose(x[True], x[False], rtol=0, atol=1e-14)
+    assert replays[0] >= 15 and captures[0] == 1
+    np.testing.assert_array_equal(x[True], x[False])  # the step size is a device parameter: the same bits
 
 
 @pytest.mark.parametrize("keys, capable", [

@@ -142,9 +142,9 @@ class Simulation:
         self.compression = health.Compression(self) if hasattr(self.velocity.forces, "energy") else None
         self._checked_step = -1
         self.dt_history = []
-        # fixed steps on a GPU replay a captured CUDA graph (one per step size; the flow is a device parameter)
-        self._graphs = {} if wp.get_device(model.device).is_cuda and self.graph_capable() else None
-        self._seen = set()
+        # fixed steps on a GPU replay one captured CUDA graph (the flow and the step size are device parameters)
+        self._replay = wp.get_device(model.device).is_cuda and self.graph_capable()
+        self._graph, self._warm = None, False
         self.outcome = []
         self.history = {k: [] for k in HISTORY} if history is None else history
         self.writer = writer
@@ -259,8 +259,9 @@ class Simulation:
 
     # -- steps -------------------------------------------------------------------------------------
     def _step_in_place(self, h: float):
-        """One step that leaves the result in state.x (same buffer): capturable as a CUDA graph."""
-        self.stepper.step(self.velocity, self.state.x, h, self.x_new)
+        """One step, its size already set (stepper.set_dt), that leaves the result in state.x (same buffer):
+        capturable as a CUDA graph."""
+        self.stepper.stages(self.velocity, self.state.x, h, self.x_new)
         self.velocity.after_step(self.x_new)
         wp.copy(self.state.x, self.x_new)
 
@@ -279,19 +280,19 @@ class Simulation:
             st.x, self.x_new = self.x_new, st.x
 
     def _advance(self, h: float):
-        """One fixed step of size h from the state (a CUDA graph replay where possible)."""
-        if self._graphs is not None and not self._smoothing_due():
-            key = round(h, 15)
-            g = self._graphs.get(key)
-            if g is None and key in self._seen:
-                with wp.ScopedCapture(device=self.model.device) as cap:
-                    self._step_in_place(h)
-                g = self._graphs[key] = cap.graph
-            if g is not None:
-                wp.capture_launch(g)
-            else:
-                self._seen.add(key)  # the first step of a kind runs eagerly (compiles kernels)
+        """One fixed step of size h from the state (a CUDA graph replay where possible: one graph for every
+        step size, which is a device parameter set before it)."""
+        if self._replay and not self._smoothing_due():
+            self.stepper.set_dt(h)
+            if self._graph is None and not self._warm:  # the first step runs eagerly (compiles the kernels)
                 self._step_in_place(h)
+                self._warm = True
+            else:
+                if self._graph is None:  # the second is captured
+                    with wp.ScopedCapture(device=self.model.device) as cap:
+                        self._step_in_place(h)
+                    self._graph = cap.graph
+                wp.capture_launch(self._graph)
         else:
             self.stepper.step(self.velocity, self.state.x, h, self.x_new)
             self._accept()

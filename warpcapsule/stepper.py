@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from types import SimpleNamespace
 
 import numpy as np
+import warp as wp
 
 from .kernels import advect
 
@@ -66,7 +67,8 @@ class Stepper:
     Stage arrays k (stages,) of (n,) vec3 (units a k), tmp (n,) vec3 the stage positions, err (n,)
     vec3 the embedded error estimate of an adaptive tableau (units a). The incident flow is a device
     parameter of the model, constant over a step (steps never straddle a breakpoint of the schedule),
-    so a step takes no time argument and can be captured as a CUDA graph. stabilizer: with stiff
+    and so is the step size (self.dt, set before the launches), so one captured CUDA graph replays
+    every step of a fixed-step run, with the bits of eager steps. stabilizer: with stiff
     bending (components/bending.py, BendingStep) each stage velocity is filtered by it."""
 
     def __init__(self, tableau: Tableau, model, stabilizer=None):
@@ -79,33 +81,45 @@ class Stepper:
         self.err = model.zeros(vec3, n) if tableau.adaptive else None
         self.kern = advect.build(model.scalar)
         self.scalar = model.scalar
+        self.dt = wp.zeros(1, dtype=wp.float64, device=model.device)  # the step size (set_dt)
+
+    def set_dt(self, dt: float):
+        """The step size, a device parameter the stage updates read (outside a captured graph)."""
+        self.dt.fill_(dt)
 
     def step(self, f, x, dt: float, out):
         """out = x advanced by dt; if adaptive, self.err holds the local error estimate (same units)."""
-        tb, k, s = self.tableau, self.k, self.scalar
+        self.set_dt(dt)
+        self.stages(f, x, dt, out)
+
+    def stages(self, f, x, dt: float, out):
+        """The launches of step() with the step size already in self.dt (set_dt): a CUDA graph captured from
+        them replays any step size. dt on the host serves only on_stage and the stabilizer, neither of which
+        a captured run has (Simulation.graph_capable)."""
+        tb, k, d, kern = self.tableau, self.k, self.dt, self.kern
         for i in range(tb.stages):
             if i == 0:
                 xs = x
             else:
                 xs = self.tmp
-                advect.launch_axpy(self.kern, x, s(dt * tb.a[i][0]), k[0], xs)
+                advect.launch_axpy_dt(kern, x, d, tb.a[i][0], k[0], xs)
                 for j in range(1, i):
                     if tb.a[i][j] != 0.0:
-                        advect.launch_accumulate(self.kern, xs, s(dt * tb.a[i][j]), k[j])
+                        advect.launch_accumulate_dt(kern, xs, d, tb.a[i][j], k[j])
             if self.on_stage is not None:
                 self.on_stage(dt * tb.c[i])
             f(xs, k[i])
             if self.stabilizer is not None:
                 self.stabilizer.apply(xs, k[i], dt)
-        advect.launch_axpy(self.kern, x, s(dt * tb.b[0]), k[0], out)
+        advect.launch_axpy_dt(kern, x, d, tb.b[0], k[0], out)
         for i in range(1, tb.stages):
             if tb.b[i] != 0.0:
-                advect.launch_accumulate(self.kern, out, s(dt * tb.b[i]), k[i])
+                advect.launch_accumulate_dt(kern, out, d, tb.b[i], k[i])
         if tb.adaptive:
             self.err.zero_()
             for i in range(tb.stages):
                 if tb.b_err[i] != 0.0:
-                    advect.launch_accumulate(self.kern, self.err, s(dt * tb.b_err[i]), k[i])
+                    advect.launch_accumulate_dt(kern, self.err, d, tb.b_err[i], k[i])
 
 
 def observed_order(errors, hs) -> np.ndarray:
