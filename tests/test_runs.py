@@ -146,12 +146,13 @@ def test_two_capsules_run_and_keep_their_volumes():
     {"capsule.grid": [12, 6], "time.integrator": "rk4", "numerics.smoothing": True,
      "numerics.smoothing_every": 3},
 ], ids=["geodesic-schedule", "latlong-smoothing"])
-def test_graph_replayed_steps_equal_eager_steps(keys, monkeypatch):
+def test_graph_replayed_steps_equal_eager_steps(keys, device, monkeypatch):
     """The CUDA-graph path of fixed steps (simulation.py _advance: the first step eager, the second captured,
     the rest replayed, whatever their size; the state's buffers swapped by reference around it), run on the
     CPU, where Warp captures graphs too: one graph, and the same positions as eager steps bit for bit, under a
     shear-rate schedule (a device parameter the graph reads) whose breakpoint at 0.155 makes a half step and
-    steps that differ from 0.01 in the last bits, and with the five-point smoothing every third step (eager)."""
+    steps that differ from 0.01 in the last bits, and with the five-point smoothing every third step (eager).
+    On a GPU the same to 1e-13: there the volume constraint's atomic sums add in an order that varies."""
     replays, captures = [0], [0]
     real_launch, real_capture = wp.capture_launch, wp.ScopedCapture
 
@@ -167,15 +168,18 @@ def test_graph_replayed_steps_equal_eager_steps(keys, monkeypatch):
     monkeypatch.setattr(wp, "ScopedCapture", counted_capture)
     x = {}
     for graph in (False, True):
-        m = make_model(**{"time.dt": 0.01, "time.t_end": 0.3, "time.check_dt": False, "numerics.threads": 1,
-                          "output.every": 10 ** 6, **keys})
+        m = make_model(device, **{"time.dt": 0.01, "time.t_end": 0.3, "time.check_dt": False,
+                                  "numerics.threads": 1, "output.every": 10 ** 6, **keys})
         s = simulation.Simulation(m)
-        assert s.graph_capable() and not s._replay  # the CPU's default: eager steps
-        s._replay = graph  # what a GPU run does
+        assert s.graph_capable() and s._replay == wp.get_device(device).is_cuda  # GPU: replays; CPU: eager
+        s._replay = graph
         assert s.run().ok
         x[graph] = s.state.x.numpy().copy()
     assert replays[0] >= 15 and captures[0] == 1
-    np.testing.assert_array_equal(x[True], x[False])  # the step size is a device parameter: the same bits
+    if wp.get_device(device).is_cuda:
+        np.testing.assert_allclose(x[True], x[False], rtol=0, atol=1e-13)
+    else:  # the step size is a device parameter: the same bits
+        np.testing.assert_array_equal(x[True], x[False])
 
 
 @pytest.mark.parametrize("keys, capable", [
