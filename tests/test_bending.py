@@ -135,8 +135,9 @@ def test_scene_without_bending_runs_no_bending_pass():
 
 
 def test_dt_estimate_with_bending():
-    """Explicit: the step falls as h^3 (geodesic s = 2 -> 3: the estimate drops about 8-fold once
-    bending dominates); stabilized: the estimate is the in-plane one."""
+    """The estimate's form (stepper.dt_limit): explicit, c_b beta / h_min^3 once bending dominates, so about
+    8-fold smaller from geodesic s = 3 to 4; stabilized, the in-plane estimate. Whether it is the stable
+    limit: test_explicit_bending_limit_holds."""
     keys = {"capsule.mesh": "geodesic", "membrane.G": G, "time.integrator": "rk2", "time.dt": 1e-4, "time.check_dt": False}
     lim = {}
     for s in (3, 4):
@@ -167,11 +168,24 @@ def run_D(keys, t_end=1.0, device="cpu", precision="fp64"):
         return r.status, r.D_xy[-1], s
 
 
+@pytest.mark.parametrize("factor, status", [(1.0, "completed"), (2.0, "stopped")])
+def test_explicit_bending_limit_holds(factor, status):
+    """Explicit RK2 at factor x the bending estimate (neo-Hookean G = 0.1, beta = 0.1, geodesic s = 2, to kt = 1):
+    measured completed at 0.5, 1.0 and 1.5 (D_xy 0.18541, 0.18540, 0.18468), stopped at 2.0 (19 steps)
+    and 3.0 (6 steps)."""
+    scn = sc.default().replace(**{"membrane.bending": 0.1, "membrane.G": G, "capsule.mesh": "geodesic",
+                                  "capsule.subdivisions": 2, "time.integrator": "rk2", "time.dt": 0.01,
+                                  "numerics.bending_step": "explicit"})
+    dt_b = stepper.scene_dt_limit(scn)
+    assert run_D({"numerics.bending_step": "explicit", "time.dt": factor * dt_b})[0] == status
+
+
 def test_stabilized_step_runs_at_the_in_plane_limit_and_converges(device):
     """Neo-Hookean, G = 0.1, beta = 0.1, geodesic s = 2: the explicit bending estimate is 0.0198, the
     in-plane one 0.093. Explicit RK2 at the in-plane step grows the bending modes and stops; the
     stabilized step runs it, and its D_xy(kt = 1) approaches the explicit one at half the bending
-    estimate at first order (measured 1.0e-3, 5.4e-4, 2.8e-4 at dt_e, dt_e/2, dt_e/4 on s = 3)."""
+    estimate at order 1.5 (measured 1.63e-3, 5.95e-4, 1.95e-4 at dt_e, dt_e/2, dt_e/4: orders 1.46, 1.61;
+    on s = 3 1.0e-3, 5.4e-4, 2.8e-4, order 0.9-1.0); asserted above order 1.2 on dt_e, dt_e/2."""
     scn = sc.default().replace(**{"membrane.bending": 0.1, "membrane.G": G, "capsule.mesh": "geodesic",
                                   "capsule.subdivisions": 2, "time.integrator": "rk2", "time.dt": 0.01})
     dt_b = stepper.scene_dt_limit(scn.replace(**{"numerics.bending_step": "explicit"}))
@@ -179,14 +193,15 @@ def test_stabilized_step_runs_at_the_in_plane_limit_and_converges(device):
     assert dt_e > 4 * dt_b
     status, _, _ = run_D({"numerics.bending_step": "explicit", "time.dt": dt_e}, t_end=0.5, device=device)
     assert status == "stopped"
-    _, D_ref, _ = run_D({"numerics.bending_step": "explicit", "time.dt": 0.5 * dt_b}, device=device)
+    status, D_ref, _ = run_D({"numerics.bending_step": "explicit", "time.dt": 0.5 * dt_b}, device=device)
+    assert status == "completed"
     errs = []
     for f in (1.0, 0.5):
         status, D, s = run_D({"time.dt": f * dt_e}, device=device)
         assert status == "completed"
         assert s.stepper.stabilizer.iterations_max < BendingIterationsCap
         errs.append(abs(D - D_ref))
-    assert errs[0] < 3e-3 and errs[1] < 0.7 * errs[0], errs
+    assert errs[0] < 3e-3 and errs[0] / errs[1] > 2.3, errs
 
 
 BendingIterationsCap = 200

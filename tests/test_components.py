@@ -44,7 +44,9 @@ def test_a_plain_scene_runs_only_what_it_needs(forces, passes):
     assert isinstance(vel, SOLVES.get("explicit")) and vel.pass_names == passes
 
 
-@pytest.mark.parametrize("name", [n for n in FAR_FIELDS if n != "ewald"])  # ewald: the periodic sum (test_ewald.py)
+# direct: the reference here (its known answers, the sphere's Stokeslet integrals, in test_single_layer.py);
+# ewald: the periodic sum (test_ewald.py)
+@pytest.mark.parametrize("name", [n for n in FAR_FIELDS if n not in ("direct", "ewald")])
 def test_every_far_field_equals_the_direct_sum(device, name):
     m = make_model(device, **{"capsule.grid": [12, 6]})
     x = sphere_nodes(m)

@@ -210,10 +210,9 @@ def test_suspension_outputs(tmp_path):
 
 def test_repulsion_is_off_by_default_and_pushes_apart():
     """numerics.repulsion (off by default): two spheres 0.05 a apart with range 0.1 a: the capsules'
-    nodes facing each other are pushed apart along x, the totals on the two capsules are opposite
-    within 5 % (closest points of two meshes: not exactly; here 1e-7, the meshes being mirror images),
-    nothing beyond the range, and a scene
-    without it builds no pass."""
+    nodes facing each other are pushed apart along x, the totals on the two capsules are opposite (the
+    closest points of two meshes are not symmetric in general; these meshes are mirror images, so to
+    round-off: 2.4e-7), nothing beyond the range, and a scene without it builds no pass."""
     assert mdl.Model.from_scene(pair(2.5)).velocity().forces.repulsion is None
     m = mdl.Model.from_scene(pair(2.05).replace(**{"numerics.repulsion": 1.0, "numerics.repulsion_range": 0.1}))
     rep = m.velocity().forces.repulsion
@@ -223,7 +222,8 @@ def test_repulsion_is_off_by_default_and_pushes_apart():
     A, B = m.mesh.node_capsule == 0, m.mesh.node_capsule == 1
     fa, fb = F[A].sum(0), F[B].sum(0)
     assert fa[0] < 0 < fb[0]
-    np.testing.assert_allclose(fa, -fb, rtol=0.05, atol=1e-6 * abs(fa[0]))  # fp32 closest points
+    # mirror-image meshes: opposite to the fp32 closest points' round-off (measured 2.4e-7 of the x component)
+    np.testing.assert_allclose(fa, -fb, rtol=0, atol=1e-5 * abs(fa[0]))
     far = np.linalg.norm(m.X[A] - np.array([2.05, 0, 0]), axis=1) > 1.0 + 0.1 + 0.02
     assert np.all(F[A][far] == 0)
     r = sim.Simulation(mdl.Model.from_scene(pair(2.05).replace(**{"numerics.repulsion": 1.0, "time.t_end": 0.04}))).run()

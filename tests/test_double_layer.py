@@ -26,11 +26,22 @@ def model(s, lam=2.0, **extra):
 
 
 def test_double_layer_identities_with_order():
-    """D[1] = D[Omega x x] = 0 to round-off; D[E . x] = (16 pi / 5) E . x with errors 0.193, 0.048, 0.012
-    (relative 1.9e-2, 4.8e-3, 1.2e-3) on geodesic s = 2, 3, 4: order 2."""
+    """D[E . x] = (16 pi / 5) E . x with errors 0.193, 0.048, 0.012 (relative 1.9e-2, 4.8e-3, 1.2e-3) on geodesic
+    s = 2, 3, 4: order 2. The kernel with the target's own density set to 0 is the plain double layer
+    sum_j A_j w_j . T(x_j - p) . n_j: for a constant w it gives Gauss's -8 pi w at points inside the sphere
+    (|p| = 0.5) and 0 outside (|p| = 1.6), errors 0.52, 0.13, 0.033 (2.1e-2, 5.2e-3, 1.3e-3 of 8 pi) inside
+    and 0.044, 0.011, 0.0027 outside: order 2, a check of the node areas and normals that the rigid
+    motions cannot give (the subtracted form's D[1] = D[Omega x x] = 0 holds term by term, whatever they are)."""
+    import warp as wp
+
     from warpcapsule.kernels import double_layer
 
-    errs = []
+    rng = np.random.default_rng(3)
+    P = rng.normal(size=(40, 3))
+    radius = np.r_[np.full(20, 0.5), np.full(20, 1.6)]
+    P *= (radius / np.linalg.norm(P, axis=1))[:, None]
+    gauss = np.where(radius < 1, -8 * math.pi, 0.0)[:, None, None] * np.eye(3)  # (point, w = e_k, component)
+    errs, inside, outside = [], [], []
     for s in (2, 3, 4):
         m = model(s)
         v = m.velocity()
@@ -39,14 +50,24 @@ def test_double_layer_identities_with_order():
         double_layer.launch_node_geometry(v.k_dl, x, A["tris"], A["tri_weight"], A["node_tri_start"], A["node_tri"],
                                           v.area, v.normal)
         X = m.X
-        for w in (np.ones_like(X), np.cross([0.3, -0.2, 1.0], X)):
+        for w in (np.ones_like(X), np.cross([0.3, -0.2, 1.0], X)):  # the subtracted form: by construction
             assert np.abs(v.double_layer(x, w)).max() < 1e-12
         E = np.array([[0.2, 0.5, 0.0], [0.5, -0.3, 0.1], [0.0, 0.1, 0.1]])
         lin = X @ E.T
         D = v.double_layer(x, lin)
         errs.append(np.abs(D - 16 * math.pi / 5 * lin).max() / (16 * math.pi / 5 * np.abs(lin).max()))
-    order = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
-    assert errs[-1] < 2e-3 and np.all(order > 1.8), (errs, order)
+        xt, wt, out = m.vectors(P), m.vectors(np.zeros_like(P)), m.zeros(m.types.vec3, len(P))
+        R = []
+        for k in range(3):
+            w = m.vectors(np.tile(np.eye(3)[k], (len(X), 1)))
+            wp.launch(v.k_dl.dl_subtracted, dim=len(P), inputs=[xt, wt, x, v.area, v.normal, w], outputs=[out])
+            R.append(out.numpy().astype(np.float64))
+        err = np.abs(np.stack(R, 1) - gauss)
+        inside.append(err[radius < 1].max())
+        outside.append(err[radius > 1].max())
+    for e, last in ((errs, 2e-3), (inside, 0.05), (outside, 4e-3)):
+        order = np.log2(np.array(e[:-1]) / np.array(e[1:]))
+        assert e[-1] < last and np.all(order > 1.8), (errs, inside, outside)
 
 
 def velocity_at_rest(m):
@@ -283,19 +304,24 @@ def test_a_pair_at_large_lambda_converges_in_lambda():
     """At large lambda the rigid modes' eigenvalue 2 / (1 + lambda) magnifies any rigid part that the discrete
     double layer between capsules gives a rigid motion (an independent review measured capsule 0's x-velocity
     at rest 0.100, 0.107, 0.149 at lambda = 1e2, 1e3, 1e4 on s = 2, gap 1, before the density went in
-    rigid-free). Now: 0.0996, 0.1024, 0.1027 (an O(1 / lambda) approach; spin -0.5), and on s = 3 0.0969,
-    0.0996, 0.0999: the mesh difference (2.8 %) does not grow with lambda."""
-    out = {}
-    for lam in (1e2, 1e3, 1e4):
-        d = {"capsule": [{"mesh": "geodesic", "subdivisions": 2, "center": [0.0, 0.0, 0.0]},
-                         {"mesh": "geodesic", "subdivisions": 2, "center": [3.0 / math.sqrt(2), 3.0 / math.sqrt(2), 0.0]}],
+    rigid-free). Now 0.0996, 0.1024, 0.1027 on s = 2 (pinned: a regression check of this code's values), an
+    O(1 / lambda) approach (asserted), and 0.0969, 0.0999 at 1e2, 1e4 on s = 3: the change from 1e2 to 1e4
+    is 3.14e-3 on s = 2 and 2.99e-3 on s = 3 (asserted within 10 % of each other), so the mesh difference
+    (2.7e-3, 2.8e-3) does not grow with lambda as a spurious rigid part would make it."""
+    def x_velocity(s, lam):
+        d = {"capsule": [{"mesh": "geodesic", "subdivisions": s, "center": [0.0, 0.0, 0.0]},
+                         {"mesh": "geodesic", "subdivisions": s, "center": [3.0 / math.sqrt(2), 3.0 / math.sqrt(2), 0.0]}],
              "membrane": {"law": "neo-hookean", "G": 0.1}, "flow": {"viscosity_ratio": lam}}
         m = Model.from_scene(sc.from_dict(d))
         U, v = velocity_at_rest(m)
-        out[lam] = (U[m.mesh.node_capsule == 0].mean(0)[0],)
         assert v.residual < 1e-8
-    np.testing.assert_allclose([out[l][0] for l in (1e2, 1e3, 1e4)], [0.0996, 0.1024, 0.1027], atol=5e-4)
-    assert abs(out[1e4][0] - out[1e3][0]) < 0.2 * abs(out[1e3][0] - out[1e2][0])  # the approach is O(1 / lambda)
+        return U[m.mesh.node_capsule == 0].mean(0)[0]
+
+    out = {lam: x_velocity(2, lam) for lam in (1e2, 1e3, 1e4)}
+    np.testing.assert_allclose([out[l] for l in (1e2, 1e3, 1e4)], [0.0996, 0.1024, 0.1027], atol=5e-4)
+    assert abs(out[1e4] - out[1e3]) < 0.2 * abs(out[1e3] - out[1e2])  # the approach is O(1 / lambda)
+    fine = {lam: x_velocity(3, lam) for lam in (1e2, 1e4)}
+    np.testing.assert_allclose(fine[1e4] - fine[1e2], out[1e4] - out[1e2], rtol=0.1)
 
 
 def pair_run(lam, t_end=0.1, centers=((-1.2, 0.3, 0.0), (1.2, -0.3, 0.0)), s=2):
@@ -445,8 +471,10 @@ def test_stabilized_bending_step_at_lambda_not_one(lam):
     """The stabilized bending step at lambda != 1 (its mobility 1 / (2 mu (1 + lambda) q), components/bending.py):
     neo-Hookean G = 0.1, beta = 0.1, geodesic s = 2. Explicit RK2 at the in-plane limit dt_e grows the
     bending modes and stops; the stabilized step runs it, and its D_xy(kt = 1) approaches the explicit run at
-    half the bending limit as dt^(4/3) (tau = dt s, s ~ dt^(1/3)). Measured errors at dt_e, dt_e / 2, dt_e / 4:
-    6.2e-4, 2.4e-4, 9.1e-5 (lambda = 0.2), 3.1e-3, 1.1e-3, 4.2e-4 (lambda = 5), 1.6e-3, 5.9e-4, 2.5e-4 (lambda = 1)."""
+    half the bending limit faster than dt (asserted: order > 1 from dt_e to dt_e / 2; the mobility's scaling,
+    tau = dt s with s ~ dt^(1/3), suggests 4/3). Measured errors at dt_e, dt_e / 2, dt_e / 4: 5.4e-4, 2.4e-4,
+    3.0e-6 (lambda = 0.2: order 1.15, then the error changes sign), 3.1e-3, 1.1e-3, 4.2e-4 (lambda = 5: 1.48,
+    1.42), 1.63e-3, 5.95e-4, 1.95e-4 (lambda = 1: 1.46, 1.61); the reference's own step error 6e-7 and 4e-6."""
     from warpcapsule import stepper
 
     base = sc.from_dict({"capsule": {"mesh": "geodesic", "subdivisions": 2},

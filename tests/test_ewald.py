@@ -158,17 +158,23 @@ def mean_velocity_of_uniform_traction(scene):
 def test_sphere_in_a_cubic_array():
     """Uniform traction on a unit sphere (geodesic s = 3) in a cubic box of side L: the node-mean
     velocity's change from free space against Hasimoto's series -2.837297/L + 4.18879/L^3 - 27.4/L^6
-    (the mobility of a sphere in a simple cubic array, Zick & Homsy 1982). Measured: -2.1e-4 at L = 8
-    and 12 on s = 3, -2.1e-4 / -8.9e-4 / -4.7e-5 at L = 12 on s = 2, 3, 4 (the mesh's error, order 2)."""
+    (the mobility of a sphere in a simple cubic array, Zick & Homsy 1982). Measured: -2.14e-4 at L = 8
+    and -2.15e-4 at 12 on s = 3; at L = 12 -8.9e-4, -2.1e-4, -4.7e-5 on s = 2, 3, 4 (the mesh's error,
+    order 2). That error does not depend on L, so the change from L = 8 to 12 checks the series beyond
+    the mesh: within 1e-6 of its 5.76e-3 (the L^-6 term's share 9.5e-5; asserted to 2e-5)."""
     from warpcapsule import scene as sc
 
     free, _ = mean_velocity_of_uniform_traction(sc.from_dict({"capsule": {"mesh": "geodesic", "subdivisions": 3},
                                                               "membrane": {"law": "neo-hookean"}}))
+    change, expect = [], []
     for L in (8.0, 12.0):
         per, v = mean_velocity_of_uniform_traction(periodic_scene(L, domain={"ewald_tol": 1e-9}))
         assert v.far.name == "ewald" and "nufft" in v.pass_names
         series = -HASIMOTO / L + 4.18879 / L ** 3 - 27.4 / L ** 6
         assert abs(per - free - series) < 4e-4, (L, per - free, series)
+        change.append(per - free)
+        expect.append(series)
+    assert abs((change[0] - change[1]) - (expect[0] - expect[1])) < 2e-5, (change, expect)
 
 
 def test_periodic_sum_is_translation_invariant():

@@ -177,7 +177,8 @@ def test_isotropic_tension_second_order_energy_scheme():
     e = _isotropic_errors("energy", grids)
     hs = [1 / g[0] for g in grids]
     assert np.all(observed_order(e[:, 0], hs) > 1.8), e
-    assert np.all(observed_order(e[:, 2], hs) > 1.4), e
+    body = observed_order(e[:, 2], hs)  # 1.58 from 16x8 (pre-asymptotic), then 2.0
+    assert body[0] > 1.4 and body[-1] > 1.8, (e, body)
     assert e[-1, 0] < 0.006 and e[-1, 2] < 0.0015, e
     assert np.all(e[:, 1] < 0.075), e
 

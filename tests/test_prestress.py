@@ -15,12 +15,15 @@ GEO3 = {"capsule.mesh": "geodesic", "capsule.subdivisions": 3}
 
 @pytest.mark.parametrize("law", list(laws.LAWS))
 def test_alphas_about_the_inflated_state(law):
-    """alpha1 is the isotropic tension at stretch 1 + alpha; the tangent moduli tend to the
-    unprestressed ones as alpha -> 0."""
+    """alpha1 is the isotropic tension at stretch 1 + alpha, against each law's closed form written
+    independently in test_membrane._principal; the tangent moduli tend to the unprestressed ones as alpha -> 0."""
+    from test_membrane import _principal
+
     L = laws.get(law)
     p = L.params(0.1, 2.0)
     a1, a2, a3 = L.alphas(0.1, 2.0, 0.05)
-    np.testing.assert_allclose(a1, L.principal_tensions(p, 1.05, 1.05)[0], rtol=1e-12)
+    T1, T2 = _principal(law, p, 1.05, 1.05)
+    np.testing.assert_allclose([a1, a1], [T1, T2], rtol=1e-12)
     np.testing.assert_allclose(L.alphas(0.1, 2.0, 1e-7), L.alphas(0.1, 2.0), rtol=1e-4, atol=1e-4)
 
 

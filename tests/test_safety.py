@@ -24,6 +24,22 @@ def digest(p: Path) -> str:
     return hashlib.sha256(p.read_bytes()).hexdigest()
 
 
+def as_file_owner(monkeypatch):
+    """For root (CI containers, this VM): os.access grants root every write, so answer as for the file's
+    owner, from the mode bits, to reach the read-only refusals; for other users os.access is left alone."""
+    if os.geteuid() != 0:
+        return
+    real = os.access
+
+    def access(path, mode):
+        bits = os.stat(path).st_mode
+        if mode & os.W_OK and not bits & 0o200 or mode & os.X_OK and not bits & 0o100:
+            return False
+        return real(path, mode)
+
+    monkeypatch.setattr(os, "access", access)
+
+
 def refused(args, capsys, *needles):
     rc = cli.main(args)
     err = capsys.readouterr().err
@@ -36,7 +52,7 @@ def refused(args, capsys, *needles):
 
 # -- the output file ------------------------------------------------------------------------------
 
-def test_existing_outputs_are_never_clobbered(tmp_path, capsys):
+def test_existing_outputs_are_never_clobbered(tmp_path, capsys, monkeypatch):
     run_file = tmp_path / "run.h5"
     assert cli.main(["run", *QUICK, "-o", str(run_file)]) == 0
     text = tmp_path / "notes.txt"
@@ -50,8 +66,9 @@ def test_existing_outputs_are_never_clobbered(tmp_path, capsys):
     for target in (run_file, text, ro):
         refused(["run", *QUICK, "-o", str(target)], capsys, "-o", "exists", "--overwrite")
     refused(["run", str(scene), "-q", "-o", str(scene), "--overwrite"], capsys, "is the scene file")
-    if os.geteuid() != 0:  # root writes read-only files anyway
-        refused(["run", *QUICK, "-o", str(ro), "--overwrite"], capsys, "read-only")
+    as_file_owner(monkeypatch)
+    refused(["run", *QUICK, "-o", str(ro), "--overwrite"], capsys, "read-only")
+    monkeypatch.undo()
     assert {p: digest(p) for p in before} == before
     assert cli.main(["run", *QUICK, "-o", str(run_file), "--overwrite"]) == 0  # asked for: replaced
 
@@ -67,11 +84,12 @@ def test_bad_output_paths_are_refused_before_any_work(tmp_path, capsys, target, 
 
 
 def test_read_only_folder_and_full_device(tmp_path, capsys, monkeypatch):
-    if os.geteuid() != 0:
-        ro = tmp_path / "ro"
-        ro.mkdir()
-        ro.chmod(0o555)
-        refused(["run", *QUICK, "-o", str(ro / "o.h5")], capsys, "not writable")
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    as_file_owner(monkeypatch)
+    refused(["run", *QUICK, "-o", str(ro / "o.h5")], capsys, "not writable")
+    monkeypatch.undo()
     import shutil
 
     monkeypatch.setattr(shutil, "disk_usage", lambda p: shutil._ntuple_diskusage(10 << 20, 10 << 20, 1000))

@@ -141,9 +141,9 @@ def test_tiled_far_field_equals_the_simple_loop(device, precision):
     np.testing.assert_allclose(u_tiled, u_loop, atol=tol * np.abs(u_loop).max())
 
 
-@pytest.mark.parametrize("precision", ["fp64", "fp32"])
+# the 1/|r| start is an fp64 choice: an fp32 kernel takes the fp32 one whatever rsqrt says
+@pytest.mark.parametrize("precision, rsqrt", [("fp64", r) for r in far_field.RSQRT_MODES] + [("fp32", "native")])
 @pytest.mark.parametrize("per_thread", far_field.PER_THREAD)
-@pytest.mark.parametrize("rsqrt", far_field.RSQRT_MODES)
 def test_far_field_variants_equal_the_simple_loop(device, precision, per_thread, rsqrt):
     """Every variant of the tiled far field (targets per thread, fp64 1/|r| start) against the
     one-thread-per-target loop on random points: 300 targets (not a multiple of the 128-thread

@@ -111,7 +111,7 @@ def test_a_sweep_on_two_workers_gives_the_runs_made_one_by_one_and_reruns_nothin
     for r, s in zip(rows, ref):
         for o in ("D_inf", "theta_inf", "D_spread", "t", "steps"):
             np.testing.assert_allclose(r[o], s[o], rtol=1e-12, atol=0, err_msg=o)
-    assert rows[0]["D_inf"] != rows[1]["D_inf"] != rows[2]["D_inf"]  # the axes took effect
+    assert len({r["D_inf"] for r in rows}) == len(rows)  # the axes took effect: every point differs
     # the tables: one row per point, the axis values and outputs, readable by csv and json
     with open(out / "summary.csv") as fh:
         table = list(csv.DictReader(fh))
