@@ -87,7 +87,10 @@ def main(argv=None):
             csv.append(f"{G},{r['grid'][0]}x{r['grid'][1]},{r['dt']},{r['D']},{r['D_spread']},{r['theta']},{r['vol']},"
                        f"{r['saw']},{r['status']},{r['wall']},{a.device}")
             prev = r["D"]
-        lim, p = richardson([r["D"] for r in rs], [1.0 / r["grid"][0] for r in rs])
+        if len(rs) >= 3:
+            lim, p = richardson([r["D"] for r in rs], [1.0 / r["grid"][0] for r in rs])
+        else:  # Richardson needs three grids: the summary row says n/a (nan)
+            lim, p = float("nan"), float("nan")
         err = abs(rs[-1]["D"] - lim) if np.isfinite(lim) else float("nan")
         summary.append(f"| {G:g} | {lim:.4f} | {p:.2f} | {err:.1e} | {SEED_DINF.get(G, float('nan')):.2f} | {25 * G / 4:.4f} |")
     text = f"device {a.device}, kt_end = {a.t_end}, seed law, energy forces, RK2\n\n" + "\n".join(rows + summary) + "\n"

@@ -185,7 +185,7 @@ def test_stabilized_step_runs_at_the_in_plane_limit_and_converges(device):
     in-plane one 0.093. Explicit RK2 at the in-plane step grows the bending modes and stops; the
     stabilized step runs it, and its D_xy(kt = 1) approaches the explicit one at half the bending
     estimate at order 1.5 (measured 1.63e-3, 5.95e-4, 1.95e-4 at dt_e, dt_e/2, dt_e/4: orders 1.46, 1.61;
-    on s = 3 1.0e-3, 5.4e-4, 2.8e-4, order 0.9-1.0); asserted above order 1.2 on dt_e, dt_e/2."""
+    on s = 3 6.2e-4, 2.4e-4, 9.2e-5, order 1.4: scripts/bending_cost.py); asserted above order 1.2 on dt_e, dt_e/2."""
     scn = sc.default().replace(**{"membrane.bending": 0.1, "membrane.G": G, "capsule.mesh": "geodesic",
                                   "capsule.subdivisions": 2, "time.integrator": "rk2", "time.dt": 0.01})
     dt_b = stepper.scene_dt_limit(scn.replace(**{"numerics.bending_step": "explicit"}))

@@ -17,6 +17,8 @@ def test_richardson_on_a_known_expansion():
     assert abs(p - 2.0) < 0.15
     assert abs(lim - 1.0) < 0.2 * abs(f[-1] - 1.0)
     assert np.isnan(cv.richardson([1.0, 2.0, 1.5], hs)[0])  # not monotone: no extrapolation
+    with pytest.raises(ValueError, match="three values"):
+        cv.richardson([1.0, 2.0], hs[:2])
 
 
 def test_sphere_identity_order_and_error_bound():

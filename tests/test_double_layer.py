@@ -26,7 +26,7 @@ def model(s, lam=2.0, **extra):
 
 
 def test_double_layer_identities_with_order():
-    """D[E . x] = (16 pi / 5) E . x with errors 0.193, 0.048, 0.012 (relative 1.9e-2, 4.8e-3, 1.2e-3) on geodesic
+    """D[E . x] = (16 pi / 5) E . x with errors 0.118, 0.031, 0.0080 (relative 2.0e-2, 5.2e-3, 1.3e-3) on geodesic
     s = 2, 3, 4: order 2. The kernel with the target's own density set to 0 is the plain double layer
     sum_j A_j w_j . T(x_j - p) . n_j: for a constant w it gives Gauss's -8 pi w at points inside the sphere
     (|p| = 0.5) and 0 outside (|p| = 1.6), errors 0.52, 0.13, 0.033 (2.1e-2, 5.2e-3, 1.3e-3 of 8 pi) inside

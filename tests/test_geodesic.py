@@ -151,7 +151,7 @@ def test_no_growing_mode():
 
 
 def test_small_G_follows_linear_theory_within_2_percent():
-    """G = 0.0125, kt <= 1 on s = 3 (642 nodes): measured max deviation 0.63 % (latlong 16x8: 4.1 %)."""
+    """G = 0.0125, kt <= 1 on s = 3 (642 nodes): measured max deviation 0.83 % (latlong 16x8: 3.3 %)."""
     m = geo_model(3, **{"membrane.G": 0.0125, "time.t_end": 1.0, "output.every": 5})
     s = simulation.Simulation(m)
     assert s.run().ok

@@ -128,7 +128,7 @@ def test_auto_dt_stiff_case_within_tolerance(tmp_path):
 
 def test_auto_dt_error_control_binds():
     """With a loose cap (dt_max = 0.5, G = 1) the step follows the tolerance: smaller tol, more steps,
-    and the D_xy error stays below tol (measured 3e-5 at tol 1e-3, 3e-7 at 1e-5)."""
+    and the D_xy error stays below tol (measured 3 steps and 2.4e-6 at tol 1e-3, 9 steps and 1.2e-7 at 1e-5)."""
     base = {"capsule.grid": [8, 4], "membrane.G": 1.0, "time.t_end": 1.0, "time.dt_max": 0.5, "output.every": 10 ** 6}
     ref = make_model(**{**base, "time.integrator": "rk4", "time.dt": 0.002})
     sr = simulation.Simulation(ref)

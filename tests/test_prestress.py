@@ -50,7 +50,7 @@ def test_inflated_rest_sphere_carries_the_isotropic_tension():
 
 def test_small_G_with_prestress_follows_the_prestressed_theory():
     """G = 0.0125, alpha = 0.05, kt <= 1 on s = 3: D_xy against the theory about the inflated sphere
-    within 2 % of its final value (measured 1.24 %); the theory without prestress is 48 % above."""
+    within 2 % of its final value (measured 1.65 %); the theory without prestress is 48 % above."""
     G, alpha = 0.0125, 0.05
     m = make_model(**{**GEO3, "membrane.G": G, "membrane.prestress": alpha, "time.t_end": 1.0, "output.every": 5})
     s = simulation.Simulation(m)

@@ -37,9 +37,9 @@ def test_initial_slope_is_one_half():
     np.testing.assert_allclose(slope, 0.5, rtol=0.01)
 
 
-@pytest.mark.parametrize("forces, tol", [("energy", 0.045), ("seed", 0.07)])
+@pytest.mark.parametrize("forces, tol", [("energy", 0.04), ("seed", 0.065)])
 def test_small_G_follows_linear_theory_16x8(forces, tol):
-    """G = 0.0125 on 16x8 for kt <= 1. Measured max deviation: energy 4.1 %, seed 6.7 % (an independent
+    """G = 0.0125 on 16x8 for kt <= 1. Measured max deviation: energy 3.3 %, seed 5.7 %, both near kt = 0.1 (an independent
     implementation of the seed's scheme was 5-7 % off). Volume drift below 1 % (seed) / 1e-12 (energy)."""
     integ, dt = ("euler", 0.002) if forces == "seed" else ("rk2", 0.005)
     s, _ = run(**{"capsule.grid": [16, 8], "membrane.G": 0.0125, "membrane.forces": forces, "time.dt": dt,
@@ -107,7 +107,7 @@ def test_smoothing_filter_removes_sawtooth_and_keeps_smooth_rings():
 
 
 def test_seed_scheme_with_smoothing_shrinks_rings_as_predicted():
-    """The five-point filter shrinks an N-node ring by (1 - cos 2 pi/N)^2 / 8 per application, so the
+    """The five-point filter shrinks an N-node ring by (1 - cos 2 pi/N)^2 / 4 per application, so the
     seed's smoothing after every step costs volume (0.29 % per step on 16 x 8): measured against it."""
     s, r = run(**{"capsule.grid": [16, 8], "membrane.forces": "seed", "time.integrator": "euler",
                   "time.dt": 0.005, "time.t_end": 0.025, "numerics.smoothing": True, "output.every": 1,

@@ -75,8 +75,8 @@ def test_schedule_stops_the_shear_exactly():
 
 
 def test_relaxation_time_of_a_slightly_deformed_sphere():
-    """Deform at G = 0.05 to kt = 0.1 (D = 0.03), stop, fit ln D: within 5 % of the theory's 12.08 on
-    24x12 (measured 12.52; 12.97 on 16x8)."""
+    """Deform at G = 0.05 to kt = 0.1 (D = 0.044), stop, fit ln D: within 5 % of the theory's 12.08 on
+    24x12 (measured 12.52; 12.96 on 16x8)."""
     G, ts = 0.05, 0.1
     dt = 0.5 * stepper.explicit_dt_limit(24, 12, G)
     m = make_model(**{"capsule.grid": [24, 12], "membrane.G": G, "time.dt": dt, "time.t_end": ts + 40 * G,

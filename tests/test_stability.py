@@ -39,7 +39,7 @@ def _l2_times(grid):
 
 
 def test_relaxation_times_approach_theory():
-    """Measured l = 2 times (default scheme): 16x8 slow 12.70-13.01, fast 1.62-1.65;
+    """Measured l = 2 times (default scheme): 16x8 slow 12.69-13.01, fast 1.62-1.65;
     24x12 slow 12.37-12.53, fast 1.46-1.47 (theory 12.08, 1.358; the seed's own 16x8 run gave 12.7)."""
     slow, fast = _l2_times([16, 8])
     assert len(slow) >= 3 and len(fast) >= 3

@@ -107,8 +107,8 @@ def test_steady_D_with_bending_limits(law):
 
 def test_steady_D_with_bending_against_a_run():
     """A neo-Hookean capsule at G = 0.005 with beta = 0.01 (c0 = "rest") settles (slow l = 2 time 9.9
-    mu a / (E h), i.e. kt 0.05) to the first-order D_xy with bending, 0.02561: measured 0.02892 (12.9 %)
-    on geodesic s = 2 and 0.02607 (1.8 %) on s = 3 (c0 = 0, beta = 0.05: 33 % and 4.4 % against 0.01179);
+    mu a / (E h), i.e. kt 0.05) to the first-order D_xy with bending, 0.02561: measured 0.02712 (5.9 %)
+    on geodesic s = 2 and 0.02584 (0.9 %) on s = 3 (c0 = 0, beta = 0.05: 19 % and 3.2 % against 0.01179);
     the tolerance is s = 3's with a margin for the O(G^2) terms the theory leaves out."""
     from warpcapsule import simulation
     from warpcapsule.model import Model
@@ -120,4 +120,4 @@ def test_steady_D_with_bending_against_a_run():
     sim = simulation.Simulation(Model.from_scene(scene))
     assert sim.run().status == "completed"
     np.testing.assert_allclose(sim.series("D_xy")[-1], theory.D_steady_bending(G, "neo-hookean", bending=0.01),
-                               rtol=0.03)
+                               rtol=0.015)

@@ -166,7 +166,7 @@ def steady_means(s, grid_n, t0=0.4):
 def test_a_run_at_small_G_follows_the_O_G_theory(tmp_path):
     """Seed's law, G = 0.005, 24 x 12 (measured: N1 19.46 G against 19.0 G, N2 -4.26 G against -4.143 G,
     theta - pi/4 = -6.41 G against -6.06 G, Sigma_xy 1.010 against 1, D_xy 6.284 G against 6.25 G; the
-    transient N1 within 0.5 % for kt <= 0.2). Tolerances: these with a margin, each far below the size of
+    transient N1 within 1.7 % for 0.02 < kt <= 0.2: 2.4 % at 0.02, 1.2 % at 0.2). Tolerances: these with a margin, each far below the size of
     the effect (N1 = 0 and N2 = 0 are what a first-order theory says; the seed's 14.86 G is 22 % off)."""
     G = 0.005
     s = small_G_run(tmp_path / "g.h5", (24, 12), G=G)

@@ -35,7 +35,9 @@ from . import stepper as stp
 def richardson(values, hs):
     """(limit, observed order) from the last three values at mesh sizes hs (decreasing).
 
-    Non-monotone or non-converging data give (nan, nan)."""
+    Non-monotone or non-converging data give (nan, nan); fewer than three values are refused."""
+    if len(values) < 3 or len(hs) < 3:
+        raise ValueError(f"richardson needs three values at three mesh sizes, got {len(values)} and {len(hs)}")
     f1, f2, f3 = (float(v) for v in values[-3:])
     h1, h2, h3 = (float(h) for h in hs[-3:])
     d1, d2 = f1 - f2, f2 - f3

@@ -281,7 +281,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                        "between capsules, no stabilized bending step; elsewhere steps run eagerly)"),
         "smoothing": Key(False, bool, "seed's five-point smoothing along xi-lines after each step"),
         "smoothing_every": Key(1, int, "steps between smoothings (the filter shrinks an N-node ring by "
-                               "(1 - cos(2 pi/N))^2 / 8 each time)", check=lambda v: None if v >= 1 else "must be >= 1"),
+                               "(1 - cos(2 pi/N))^2 / 4 each time)", check=lambda v: None if v >= 1 else "must be >= 1"),
     },
     "checks": {
         "every": Key(1, int, "steps between health checks", check=lambda v: None if v >= 1 else "must be >= 1"),

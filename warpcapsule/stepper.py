@@ -134,8 +134,8 @@ REAL_AXIS_LIMIT = {"euler": 2.0, "rk2": 2.0, "rk3": 2.5127, "rk4": 2.7853, "rk23
 # Spectral radius of the velocity linearised at rest, rho = c_rho / (G h_min), with h_min the
 # smallest node spacing (the azimuthal spacing next to a pole, 2 pi sin(pi / M) / N); c_rho, a property
 # of each membrane-force scheme (components/forces.py),
-# measured with `warpcapsule stability` on 8x4, 16x8, 24x12 (0.27, 0.36, 0.38 for the energy forces;
-# 0.14, 0.16, 0.18 for the seed's; geodesic s = 1, 2, 3: 0.45, 0.54, 0.58 with h_min its shortest
+# measured with `warpcapsule stability` on 8x4, 16x8, 24x12 (0.27, 0.37, 0.39 for the energy forces;
+# 0.14, 0.16, 0.18 for the seed's; geodesic s = 1, 2, 3: 0.37, 0.42, 0.44 with h_min its shortest
 # edge); the grid-scale elastic modes set it: force ~ Eh per unit
 # displacement, mobility ~ 1 / (mu h), so rho ~ Eh / (mu h_min).
 

@@ -248,7 +248,7 @@ class EnergyForces(_Sources):
     name = "energy"
     near_field = "self"
     volume_constraint = True
-    # measured max |sigma G| h_min: latlong 0.27, 0.36, 0.38 (8x4, 16x8, 24x12); geodesic 0.45, 0.54, 0.58 (s = 1, 2, 3)
+    # measured max |sigma G| h_min: latlong 0.27, 0.37, 0.39 (8x4, 16x8, 24x12); geodesic 0.37, 0.42, 0.44 (s = 1, 2, 3)
     c_rho = {"latlong": 0.40, "geodesic": 0.60}
 
     @staticmethod
