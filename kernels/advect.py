@@ -1,11 +1,11 @@
 """Marker advection and the seed's optional smoothing (seed §3).
 
 Nodes are Lagrangian markers: dx/dt = u(x) with u the interface velocity (2.1), which already
-contains u_inf. Explicit Runge-Kutta stages are built from `axpy` (out = x + h k) and `accumulate`
-(out += h k); the stepper's `axpy_dt`/`accumulate_dt` take h = dt c with the step size dt a device
-parameter (a one-element fp64 array) and the tableau's c a launch constant, so a captured CUDA graph
-replays any step size with the bits of an eager step (dt c in fp64, then rounded to the run's precision,
-as the host would).
+contains u_inf. Explicit Runge-Kutta stages are built from `axpy_dt` (out = x + h k) and
+`accumulate_dt` (out += h k) with h = dt c: the step size dt a device parameter (a one-element fp64
+array) and the tableau's c a launch constant, so a captured CUDA graph replays any step size with the
+bits of an eager step (dt c in fp64, then rounded to the run's precision, as the host would).
+`accumulate` takes h itself (the bending forces' sum, h = 1).
 
 Smoothing: after a step the ring nodes (xi-lines) are repositioned by the five-point formula of
 Longuet-Higgins & Cokelet (1976),
@@ -42,11 +42,6 @@ def build(scalar):
     sixteenth = scalar(1.0 / 16.0)
     sixth = scalar(1.0 / 6.0)
     big = scalar(NONFINITE_NORM)
-
-    @wp.kernel(module="unique")
-    def axpy(x: wp.array(dtype=vec3), h: scalar, k: wp.array(dtype=vec3), out: wp.array(dtype=vec3)):
-        i = wp.tid()
-        out[i] = x[i] + k[i] * h
 
     @wp.kernel(module="unique")
     def accumulate(out: wp.array(dtype=vec3), h: scalar, k: wp.array(dtype=vec3)):
@@ -138,14 +133,10 @@ def build(scalar):
             n = big
         wp.atomic_max(out, 0, n)
 
-    return SimpleNamespace(axpy=axpy, accumulate=accumulate, axpy_dt=axpy_dt, accumulate_dt=accumulate_dt,
+    return SimpleNamespace(accumulate=accumulate, axpy_dt=axpy_dt, accumulate_dt=accumulate_dt,
                            smooth_rings=smooth_rings, max_norm=max_norm,
                            volume_gradient=volume_gradient, volume_project=volume_project,
                            capsule_volume=capsule_volume, volume_restore=volume_restore)
-
-
-def launch_axpy(k, x, h, v, out):
-    wp.launch(k.axpy, dim=x.shape[0], device=x.device, inputs=[x, h, v], outputs=[out])
 
 
 def launch_accumulate(k, out, h, v):

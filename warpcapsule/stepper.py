@@ -80,7 +80,6 @@ class Stepper:
         self.tmp = model.zeros(vec3, n)
         self.err = model.zeros(vec3, n) if tableau.adaptive else None
         self.kern = advect.build(model.scalar)
-        self.scalar = model.scalar
         self.dt = wp.zeros(1, dtype=wp.float64, device=model.device)  # the step size (set_dt)
 
     def set_dt(self, dt: float):
