@@ -140,6 +140,50 @@ def test_initial_slope_of_D_against_lambda():
         np.testing.assert_allclose((D[j] - D[i]) / (t[j] - t[i]), 5 / (2 * (2 * lam + 3)), rtol=0.01)
 
 
+def small_G_run(lam, grid, t_end, G=0.0125):
+    """A neo-Hookean capsule at small G on a latlong grid (dt = "auto", a frame every 0.1 kt): t, D_xy and
+    the two theories at those times, first order (theory.D_theory) and with the rotated part's feedback."""
+    from warpcapsule import theory
+
+    d = {"capsule": {"grid": grid}, "membrane": {"law": "neo-hookean", "G": G}, "flow": {"viscosity_ratio": lam},
+         "time": {"t_end": t_end, "dt": "auto"}, "output": {"interval": 0.1}}
+    sim = simulation.Simulation(Model.from_scene(sc.from_dict(d)))
+    assert sim.run().status == "completed"
+    t, D = sim.series("t")[1:], sim.series("D_xy")[1:]
+    return (t, D, theory.D_theory(t, G, law="neo-hookean", lam=lam),
+            theory.rotation_theory(t, G, "neo-hookean", lam=lam, feedback=True)["D"])
+
+
+@pytest.mark.parametrize("lam, grid, t_end, tol", [(5.0, [24, 12], 1.5, 0.02), (0.2, [16, 8], 1.0, 0.04)])
+def test_small_G_follows_the_lambda_theory(lam, grid, t_end, tol):
+    """G = 0.0125 (issue 18). lambda = 5 on 24x12 to kt 1.5: within 2 % of the theory with the rotated part's
+    feedback (measured 1.15 %), while the first-order theory is 4.6 % above the run at kt 1.5: the feedback,
+    about (G tau)^2 / 2 with the slow time tau = 33.1 at lambda = 5, is 7.6 % at steady state (the run to kt 6
+    reads -6.0 % and +1.7 % against the two; docs/lambda/small_g). lambda = 0.2 on 16x8 to kt 1: within 4 % (measured 3.5 % at
+    kt 0.1, the coarse grid's early trace; 1.6 % after kt 0.3). 24x12 to kt 4 at both: test below (slow)."""
+    t, D, first, fb = small_G_run(lam, grid, t_end)
+    dev = np.abs(D / fb - 1)
+    assert dev.max() < tol, (dev.max(), t[np.argmax(dev)])
+    if lam == 5.0:
+        assert D[-1] / first[-1] - 1 < -0.04
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("lam, t_end", [(0.2, 4.0), (5.0, 6.0)])
+def test_small_G_lambda_theory_24x12(lam, t_end):
+    """G = 0.0125 on 24x12 through the transient to steady state: within 2.5 % of the theory with feedback
+    (measured 2.41 % at lambda = 0.2, 1.72 % at lambda = 5, and lambda = 1 1.96 % to kt 4: above it at every lambda,
+    by the quadratic terms it leaves out, O(G) relative: at lambda = 5 0.71 % at G = 0.005, and 1.70 % on 32x16,
+    so not the grid's). Against the first-order theory lambda = 0.2 is within 2 % (1.92 %) and lambda = 5 is not
+    (-6.0 % at steady state: the feedback's (G tau)^2 / 2 = 7.6 % less those 1.7 %)."""
+    t, D, first, fb = small_G_run(lam, [24, 12], t_end)
+    assert np.abs(D / fb - 1).max() < 0.025
+    if lam == 0.2:
+        assert np.abs(D / first - 1).max() < 0.02
+    else:
+        assert D[-1] / first[-1] - 1 < -0.05
+
+
 def test_continuity_at_lambda_one():
     """lambda = 1 -+ 1e-3 through the GMRES path against the explicit lambda = 1 run: D_xy(kt) differs by
     +-dD/dlambda 1e-3, antisymmetric to 2 %, with dD/dlambda near the initial -5 t / (2 lambda + 3)^2."""

@@ -140,6 +140,29 @@ def test_the_rotation_theory_limits():
         theory.steady_rheology(0.01, lam=2.0, bending=0.01)
 
 
+@pytest.mark.parametrize("lam", [0.2, 1.0, 5.0])
+def test_the_rotated_parts_feedback_is_second_order(lam):
+    """feedback=True keeps -r y' in dy/dt. At steady state it takes (G tau)^2 / 2 off D to leading order
+    (tau the slow relaxation time, relaxation_times), a relative change that quadruples when G doubles;
+    theta - pi/4 keeps its O(G) slope; the transient settles to steady_rheology(feedback=True), and before
+    the membrane responds (D ~ kt / 2 ~ G) the two theories agree to O(G^2) relative."""
+    tau = theory.relaxation_times("neo-hookean", lam=lam)[0]
+    rel = []
+    for G in (1e-3, 2e-3):
+        a = theory.steady_rheology(G, "neo-hookean", lam=lam)
+        b = theory.steady_rheology(G, "neo-hookean", lam=lam, feedback=True)
+        rel.append(1.0 - b["D"] / a["D"])
+        np.testing.assert_allclose(b["dtheta"] / a["dtheta"], 1.0, atol=3 * (G * tau) ** 2)
+    np.testing.assert_allclose(rel[1] / rel[0], 4.0, rtol=0.01)
+    np.testing.assert_allclose(rel[0], 0.5 * (1e-3 * tau) ** 2, rtol=0.05)
+    G = 0.0125
+    r = theory.rotation_theory([0.02, 60.0], G, "neo-hookean", lam=lam, feedback=True)
+    s = theory.steady_rheology(G, "neo-hookean", lam=lam, feedback=True)
+    np.testing.assert_allclose([r["D"][-1], r["theta"][-1] - np.pi / 4], [s["D"], s["dtheta"]], rtol=1e-7)
+    r0 = theory.rotation_theory([0.02], G, "neo-hookean", lam=lam)
+    np.testing.assert_allclose(r["D"][0], r0["D"][0], rtol=0.02 ** 2)
+
+
 def small_G_run(path, grid, lam=1.0, G=0.005, t_end=0.95):
     """A capsule at small G (the seed's law; slow l = 2 time 12.1 G, so steady from kt 0.3) with the
     stresslet every 0.01 kt, written to `path`: the series t, D_xy, theta, Sxy, N1, N2 read back."""
