@@ -4,12 +4,14 @@ For each lambda and mesh, a neo-Hookean capsule at small G (dt = "auto", frames 
 two theories (warpcapsule.theory):
   - first order (Barthes-Biesel & Rallison 1981, theory.D_theory): D = 25 G / 4 at steady state for every
     lambda;
-  - the same with the rotated part's feedback (theory.rotation_theory(feedback=True)): every term linear
-    in the displacement, which takes about (G tau)^2 / 2 off the steady D, tau the slow relaxation time
-    (7.9, 12.1, 33.1 mu a/(E h) at lambda = 0.2, 1, 5), 7.6 % at lambda = 5 and G = 0.0125.
+  - the same with the rotated part's feedback (theory.rotation_theory(feedback=True), the vorticity's whole
+    bracket), which takes about (G tau)^2 / 2 off the steady D, tau the slow relaxation time
+    (7.9, 12.1, 33.1 mu a/(E h) at lambda = 0.2, 1, 5): 7.6 % at lambda = 5 and G = 0.0125.
 The roughness indicator (sawtooth) says where the compressed, bending-free membrane wrinkles.
 
-    python scripts/small_g_lambda.py --lams 0.2,1,5 --meshes latlong:24x12,geodesic:3 --t-end 4 --out docs/lambda/small_g
+    python scripts/small_g_lambda.py --lams 0.2,1,5 --meshes latlong:24x12 --t-end 4 --out docs/lambda/small_g
+    python scripts/small_g_lambda.py --lams 5 --meshes latlong:32x16,geodesic:3 --t-end 4 --out docs/lambda/small_g_fine
+    python scripts/small_g_lambda.py --lams 5 --G 0.005 --t-end 4 --out docs/lambda/small_g_G0.005
 
 Writes small_g.md (largest deviations over kt in (0, t_end] and over kt <= 1.5) and small_g.csv (the series).
 """
@@ -65,7 +67,7 @@ def main(argv=None):
         for mesh in a.meshes.split(","):
             c = run_case(lam, mesh, a.G, a.t_end, a.prestress, a.device)
             d1, dfb = c["D"] / c["first"] - 1, c["D"] / c["feedback"] - 1
-            early = c["t"] <= 1.5 + 1e-9
+            early = c["t"] <= max(1.5, float(c["t"][0])) + 1e-9
             big = np.flatnonzero(c["sawtooth"] > 1e-3)
             rows.append(dict(lam=lam, mesh=mesh, status=c["status"], kt=float(c["t"][-1]),
                              first_max=float(np.abs(d1).max()), feedback_max=float(np.abs(dfb).max()),
@@ -74,7 +76,7 @@ def main(argv=None):
                              rough_from=float(c["t"][big[0]]) if big.size else float("nan"),
                              steps=c["steps"], wall_s=c["wall_s"], reason=c["reason"]))
             print(rows[-1], flush=True)
-            series += [dict(lam=lam, mesh=mesh, t=float(t), D=float(D), first=float(f), feedback=float(b), sawtooth=float(w))
+            series += [dict(G=a.G, lam=lam, mesh=mesh, t=float(t), D=float(D), first=float(f), feedback=float(b), sawtooth=float(w))
                        for t, D, f, b, w in zip(c["t"], c["D"], c["first"], c["feedback"], c["sawtooth"])]
     write_csv(out / "small_g.csv", series)
     md = [f"# Small G = {a.G:g} against the theory ({a.device}, neo-Hookean, prestress {a.prestress:g}, dt = auto)", "",

@@ -157,10 +157,11 @@ def small_G_run(lam, grid, t_end, G=0.0125):
 @pytest.mark.parametrize("lam, grid, t_end, tol", [(5.0, [24, 12], 1.5, 0.02), (0.2, [16, 8], 1.0, 0.04)])
 def test_small_G_follows_the_lambda_theory(lam, grid, t_end, tol):
     """G = 0.0125 (issue 18). lambda = 5 on 24x12 to kt 1.5: within 2 % of the theory with the rotated part's
-    feedback (measured 1.15 %), while the first-order theory is 4.6 % above the run at kt 1.5: the feedback,
-    about (G tau)^2 / 2 with the slow time tau = 33.1 at lambda = 5, is 7.6 % at steady state (the run to kt 6
-    reads -6.0 % and +1.7 % against the two; docs/lambda/small_g). lambda = 0.2 on 16x8 to kt 1: within 4 % (measured 3.5 % at
-    kt 0.1, the coarse grid's early trace; 1.6 % after kt 0.3). 24x12 to kt 4 at both: test below (slow)."""
+    feedback (measured 1.15 %), while the first-order theory is 4.6 % above the run at kt 1.5: the feedback
+    (to leading order (G tau)^2 / 2, tau = 33.1 the slow time at lambda = 5) takes 7.6 % off the steady D (the run
+    to kt 6 reads -6.0 % and +1.7 % against the two; docs/lambda/small_g). lambda = 0.2 on 16x8 to kt 1: within
+    4 % (measured 3.5 % at kt 0.1, the coarse grid's early trace; 1.6 % after kt 0.3); there the feedback is
+    0.5 %, so this case checks the solver, not the feedback. 24x12 to kt 4 and 6: test below (slow)."""
     t, D, first, fb = small_G_run(lam, grid, t_end)
     dev = np.abs(D / fb - 1)
     assert dev.max() < tol, (dev.max(), t[np.argmax(dev)])
@@ -174,8 +175,9 @@ def test_small_G_lambda_theory_24x12(lam, t_end):
     """G = 0.0125 on 24x12 through the transient to steady state: within 2.5 % of the theory with feedback
     (measured 2.41 % at lambda = 0.2, 1.72 % at lambda = 5, and lambda = 1 1.96 % to kt 4: above it at every lambda,
     by the quadratic terms it leaves out, O(G) relative: at lambda = 5 0.71 % at G = 0.005, and 1.70 % on 32x16,
-    so not the grid's). Against the first-order theory lambda = 0.2 is within 2 % (1.92 %) and lambda = 5 is not
-    (-6.0 % at steady state: the feedback's (G tau)^2 / 2 = 7.6 % less those 1.7 %)."""
+    so not a latlong resolution effect). Against the first-order theory lambda = 0.2 is within 2 % (1.92 %) and
+    lambda = 5 is not (-6.0 % at steady state: the feedback's 7.6 % less those 1.7 %). At lambda = 0.2 the late
+    values include the compressed membrane's wrinkling (roughness 9e-3 from kt 1.1; docs/method.md)."""
     t, D, first, fb = small_G_run(lam, [24, 12], t_end)
     assert np.abs(D / fb - 1).max() < 0.025
     if lam == 0.2:

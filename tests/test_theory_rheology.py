@@ -144,8 +144,9 @@ def test_the_rotation_theory_limits():
 def test_the_rotated_parts_feedback_is_second_order(lam):
     """feedback=True keeps -r y' in dy/dt. At steady state it takes (G tau)^2 / 2 off D to leading order
     (tau the slow relaxation time, relaxation_times), a relative change that quadruples when G doubles;
-    theta - pi/4 keeps its O(G) slope; the transient settles to steady_rheology(feedback=True), and before
-    the membrane responds (D ~ kt / 2 ~ G) the two theories agree to O(G^2) relative."""
+    theta - pi/4 keeps its O(G) slope; the transient settles to steady_rheology(feedback=True) (D, theta,
+    Sigma_xy, N1), and before the membrane responds (D ~ kt / 2 ~ G) the two theories agree to O(G^2)
+    relative."""
     tau = theory.relaxation_times("neo-hookean", lam=lam)[0]
     rel = []
     for G in (1e-3, 2e-3):
@@ -158,7 +159,9 @@ def test_the_rotated_parts_feedback_is_second_order(lam):
     G = 0.0125
     r = theory.rotation_theory([0.02, 60.0], G, "neo-hookean", lam=lam, feedback=True)
     s = theory.steady_rheology(G, "neo-hookean", lam=lam, feedback=True)
-    np.testing.assert_allclose([r["D"][-1], r["theta"][-1] - np.pi / 4], [s["D"], s["dtheta"]], rtol=1e-7)
+    np.testing.assert_allclose([r["D"][-1], r["theta"][-1] - np.pi / 4, r["Sxy"][-1], r["N1"][-1]],
+                               [s["D"], s["dtheta"], s["Sxy"], s["N1"]], rtol=1e-7)
+    assert s["Sxy"] < 1.0  # the turned shape's surface velocity lowers the stresslet
     r0 = theory.rotation_theory([0.02], G, "neo-hookean", lam=lam)
     np.testing.assert_allclose(r["D"][0], r0["D"][0], rtol=0.02 ** 2)
 

@@ -188,14 +188,17 @@ def mode_relaxation_times(l: int, law: str = "seed", C: float = 1.0, bending: fl
 #        dy/dt = A y + r b,    dy'/dt = A y' + r y            (r = k(t)/k)
 #    (the -r y' that the bracket also adds to dy/dt is O(G^2) beside A y and left out by default: y is
 #    BB&R's). No term even in E reaches y' (the only part of the shape not symmetric about the pi/4 line).
-#    With `feedback=True` the -r y' is kept, dy/dt = A y + r b - r y': every term linear in xi is then in,
-#    with exact kinematics, and only the terms quadratic in xi are left out. At steady state it takes
-#    about (G tau)^2 / 2 off D, tau the slow relaxation time in mu a/(E h) (relaxation_times: 7.9, 12.1
-#    and 33.1 at lambda = 0.2, 1 and 5): 0.48 %, 1.1 % and 7.6 % at G = 0.0125. Formally that is beyond
-#    the quadratic terms, which change D by O(G) relative, but tau^2 makes it the larger at large lambda:
-#    runs at lambda = 5 read 0.71 % and 1.71 % above the theory with feedback at G = 0.005 and 0.0125
-#    (latlong 24x12; 32x16 the same, 1.70 %), the O(G) residual, and 0.64 % and 6.0 % below the first-order
-#    theory (docs/method.md, the lambda section). On the xy-trace r = 1 + J sin 2 phi + J' cos 2 phi, so
+#    With `feedback=True` the -r y' is kept, dy/dt = A y + r b - r y': y and y' then carry the whole
+#    bracket, and what is left out is even in E (nonlinear strains, E . xi, the load on the deformed
+#    shape), which reaches neither amplitude at linear order but changes D by O(G) relative through the
+#    second-order shape. At steady state the feedback takes (G tau)^2 / 2 off D to leading order, tau the
+#    slow relaxation time in mu a/(E h) (relaxation_times: 7.9, 12.1 and 33.1 at lambda = 0.2, 1 and 5):
+#    exactly 0.48 %, 1.1 % and 7.6 % at G = 0.0125 (leading order 0.49, 1.14, 8.6 %). Formally that is
+#    beyond the even terms' O(G), but tau^2 makes it the larger at large lambda: runs at lambda = 5 read
+#    0.71 % and 1.71 % above the theory with feedback at G = 0.005 and 0.0125 (latlong 24x12; 32x16 the
+#    same, 1.70 %), the O(G) residual, and 0.64 % and 6.0 % below the first-order theory (docs/method.md,
+#    the lambda section). The feedback also lowers Sigma_xy (0.989, 0.983, 0.960 at steady state) and N1
+#    (16.35 G at lambda = 5); only D is checked against runs. On the xy-trace r = 1 + J sin 2 phi + J' cos 2 phi, so
 #    theta = pi/4 - atan2(J', J) / 2: theta - pi/4 = -6.0625 G at steady state at lambda = 1 for every law
 #    here (their linear moduli agree); -3.97 G at lambda = 0.2, -11.29 G at lambda = 3.
 # 2. The stresslet from the surface velocity. The particle stresslet is the far-field stresslet of the
@@ -245,7 +248,7 @@ def rotation_theory(t, G: float, law: str = "seed", C: float = 1.0, lam: float =
     """The linear theory with the vorticity's co-rotation (derivation above) at times t (units 1/k): a dict of
     arrays D (the trace's D_xy, (J^2 + J'^2)^(1/2)), theta (radians; pi/4 at t = 0), Sxy (Sigma_xy /
     Sigma^S, order 1) and N1 (N1 / Sigma^S, order G), and the amplitudes J, Jp. feedback: keep the
-    rotated part's return, -r y' in dy/dt (every term linear in the displacement; see above)."""
+    rotated part's return, -r y' in dy/dt (the whole bracket; see above)."""
     t = np.asarray(t, dtype=np.float64)
     A, b = _l2_system(G, law, C, lam, prestress, bending, spontaneous_curvature)
     rate = (lambda s: 1.0) if rate is None else rate
@@ -262,7 +265,7 @@ def rotation_theory(t, G: float, law: str = "seed", C: float = 1.0, lam: float =
     w[:, np.argsort(t)] = sol.y
     y, yp = w[:2], w[2:]
     r = np.array([rate(float(s)) for s in t])
-    dy = A @ y + r * b[:, None] - f * r * yp
+    dy = A @ y + r * b[:, None]  # the E part of dxi/dt less the bracket's (-r y'): the surface velocity's, with or without feedback
     c = np.array([1.0, 3.0])
     J, Jp = 0.5 * y[0], 0.5 * yp[0]
     return {"J": J, "Jp": Jp, "D": np.hypot(J, Jp), "theta": 0.25 * np.pi - 0.5 * np.arctan2(Jp, J),
@@ -280,8 +283,9 @@ def steady_rheology(G: float, law: str = "seed", C: float = 1.0, lam: float = 1.
         w = np.linalg.solve(np.block([[A, -one], [one, A]]), np.concatenate([-b, np.zeros(2)]))
         y, yp = w[:2], w[2:]
         J, N1 = 0.5 * y[0], 0.8 * (y[0] + 3.0 * y[1])
-        return {"D": float(np.hypot(J, 0.5 * yp[0])), "dtheta": float(-0.5 * np.arctan2(yp[0], y[0])), "Sxy": 1.0,
-                "N1": float(N1), "N2": float(-0.5 * N1 + 6.0 / 7.0 * J)}
+        # Sigma_xy: r - 0.4 (1, 3) . (A y + b), and A y + b = y' at steady state
+        return {"D": float(np.hypot(J, 0.5 * yp[0])), "dtheta": float(-0.5 * np.arctan2(yp[0], y[0])),
+                "Sxy": float(1.0 - 0.4 * (yp[0] + 3.0 * yp[1])), "N1": float(N1), "N2": float(-0.5 * N1 + 6.0 / 7.0 * J)}
     y = -np.linalg.solve(A, b)
     yp = -np.linalg.solve(A, y)
     J = 0.5 * y[0]
