@@ -38,10 +38,7 @@ def run_case(lam: float, mesh: str, G: float, t_end: float, prestress: float, de
     s = simulation.Simulation(mdl.Model.from_scene(scene, device=device))
     t0 = time.perf_counter()
     r = s.run()
-    t = s.series("t")
-    D = s.series("D_xy").reshape(len(t), -1)[:, 0]
-    saw = s.series("sawtooth").reshape(len(t), -1)[:, 0]
-    t, D, saw = t[1:], D[1:], saw[1:]
+    t, D, saw = s.series("t")[1:], s.series("D_xy")[1:], s.series("sawtooth")[1:]  # capsule 0, after t = 0
     kw = dict(law="neo-hookean", lam=lam, prestress=prestress)
     first = theory.D_theory(t, G, **kw)
     fb = theory.rotation_theory(t, G, feedback=True, **kw)["D"]

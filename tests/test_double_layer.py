@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from warpcapsule import scene as sc
-from warpcapsule import simulation
+from warpcapsule import simulation, theory
 from warpcapsule.errors import SceneError
 from warpcapsule.model import Model
 
@@ -143,8 +143,6 @@ def test_initial_slope_of_D_against_lambda():
 def small_G_run(lam, grid, t_end, G=0.0125):
     """A neo-Hookean capsule at small G on a latlong grid (dt = "auto", a frame every 0.1 kt): t, D_xy and
     the two theories at those times, first order (theory.D_theory) and with the rotated part's feedback."""
-    from warpcapsule import theory
-
     d = {"capsule": {"grid": grid}, "membrane": {"law": "neo-hookean", "G": G}, "flow": {"viscosity_ratio": lam},
          "time": {"t_end": t_end, "dt": "auto"}, "output": {"interval": 0.1}}
     sim = simulation.Simulation(Model.from_scene(sc.from_dict(d)))
@@ -174,7 +172,7 @@ def test_small_G_follows_the_lambda_theory(lam, grid, t_end, tol):
 def test_small_G_lambda_theory_24x12(lam, t_end):
     """G = 0.0125 on 24x12 through the transient to steady state: within 2.5 % of the theory with feedback
     (measured 2.41 % at lambda = 0.2, 1.72 % at lambda = 5, and lambda = 1 1.96 % to kt 4: above it at every lambda,
-    by the quadratic terms it leaves out, O(G) relative: at lambda = 5 0.71 % at G = 0.005, and 1.70 % on 32x16,
+    by the terms even in E it leaves out, O(G) relative: at lambda = 5 0.71 % at G = 0.005, and 1.70 % on 32x16,
     so not a latlong resolution effect). Against the first-order theory lambda = 0.2 is within 2 % (1.92 %) and
     lambda = 5 is not (-6.0 % at steady state: the feedback's 7.6 % less those 1.7 %). At lambda = 0.2 the late
     values include the compressed membrane's wrinkling (roughness 9e-3 from kt 1.1; docs/method.md)."""

@@ -282,13 +282,13 @@ def steady_rheology(G: float, law: str = "seed", C: float = 1.0, lam: float = 1.
         one = np.eye(2)
         w = np.linalg.solve(np.block([[A, -one], [one, A]]), np.concatenate([-b, np.zeros(2)]))
         y, yp = w[:2], w[2:]
-        J, N1 = 0.5 * y[0], 0.8 * (y[0] + 3.0 * y[1])
-        # Sigma_xy: r - 0.4 (1, 3) . (A y + b), and A y + b = y' at steady state
-        return {"D": float(np.hypot(J, 0.5 * yp[0])), "dtheta": float(-0.5 * np.arctan2(yp[0], y[0])),
-                "Sxy": float(1.0 - 0.4 * (yp[0] + 3.0 * yp[1])), "N1": float(N1), "N2": float(-0.5 * N1 + 6.0 / 7.0 * J)}
-    y = -np.linalg.solve(A, b)
-    yp = -np.linalg.solve(A, y)
+    else:
+        y = -np.linalg.solve(A, b)
+        yp = -np.linalg.solve(A, y)
     J = 0.5 * y[0]
     N1 = 0.8 * (y[0] + 3.0 * y[1])
-    return {"D": float(J), "dtheta": float(-0.5 * yp[0] / y[0]), "Sxy": 1.0, "N1": float(N1),
-            "N2": float(-0.5 * N1 + 6.0 / 7.0 * J)}
+    out = {"N1": float(N1), "N2": float(-0.5 * N1 + 6.0 / 7.0 * J)}
+    if feedback:  # Sigma_xy: r - 0.4 (1, 3) . (A y + b), and A y + b = y' at steady state
+        return {"D": float(np.hypot(J, 0.5 * yp[0])), "dtheta": float(-0.5 * np.arctan2(yp[0], y[0])),
+                "Sxy": float(1.0 - 0.4 * (yp[0] + 3.0 * yp[1])), **out}
+    return {"D": float(J), "dtheta": float(-0.5 * yp[0] / y[0]), "Sxy": 1.0, **out}
