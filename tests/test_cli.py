@@ -8,7 +8,7 @@ import numpy as np
 
 import pytest
 
-from warpcapsule import cli
+from warpcapsule import cli, theory
 
 
 def test_run_default_scene_short(tmp_path, capsys):
@@ -73,6 +73,8 @@ def test_report_writes_the_files_it_names(tmp_path, capsys):
         assert (tmp_path / "rep" / p.rsplit("/", 1)[-1]).stat().st_size > 0
     text = (tmp_path / "rep" / "summary.md").read_text()
     assert "Sxy" in text and "T_prime" in text and "surface.png" in text
+    fb = theory.steady_rheology(0.05, feedback=True)  # the default scene: the seed's law, G = 0.05
+    assert f"with the rotated part's feedback (feedback=True) D_xy = {fb['D']:.5g}" in text
 
 
 def test_report_surface_views_and_movie(tmp_path, capsys):

@@ -167,6 +167,32 @@ def test_small_G_follows_the_lambda_theory(lam, grid, t_end, tol):
         assert D[-1] / first[-1] - 1 < -0.04
 
 
+def test_small_G_stresslet_follows_the_feedback_at_lambda_5(tmp_path):
+    """lambda = 5, G = 0.0125, 24x12 to kt 3 with the stresslet; means over the last 4 pi / 24 kt (one passage
+    of the trace's nodes) against theory.rotation_theory with and without the rotated part's feedback. The
+    feedback takes 0.040 off Sigma_xy / Sigma^S (first order: 1) and 13 % off N1 over the window (16.35 G for
+    18.81 G, still relaxing to the steady 16.35 G and 19.0 G); measured Sigma_xy 0.9730 and N1 17.00 G
+    (feedback 0.9601, 16.35 G; first order 0.9996, 18.81 G). The run's own grid error on 24x12 is about +0.013 in Sigma_xy and +4 % in N1 (the
+    24x12 / 32x16 / 48x24 ladder, docs/method.md, the lambda section), so: Sigma_xy within 0.02 of the
+    feedback's and below 0.985, N1 within 6 % of the feedback's and more than 5 % below the first order's."""
+    from warpcapsule import output
+
+    G, lam = 0.0125, 5.0
+    d = {"capsule": {"grid": [24, 12]}, "membrane": {"law": "neo-hookean", "G": G}, "flow": {"viscosity_ratio": lam},
+         "time": {"t_end": 3.0, "dt": "auto"}, "output": {"interval": 0.02, "stresslet": True, "xdmf": False}}
+    sim = simulation.Simulation(Model.from_scene(sc.from_dict(d)), path=tmp_path / "s.h5")
+    assert sim.run().status == "completed"
+    r = output.read_run(tmp_path / "s.h5")
+    t = r.t
+    m = t >= t[-1] - 4 * np.pi / 24 - 1e-9
+    first = theory.rotation_theory(t[m], G, "neo-hookean", lam=lam)
+    fb = theory.rotation_theory(t[m], G, "neo-hookean", lam=lam, feedback=True)
+    run = {k: float(np.mean(r.diagnostics[k][m])) for k in ("Sxy", "N1")}
+    assert abs(run["Sxy"] - np.mean(fb["Sxy"])) < 0.02 and run["Sxy"] < 0.985, run
+    np.testing.assert_allclose(run["N1"], np.mean(fb["N1"]), rtol=0.06)
+    assert run["N1"] < 0.95 * np.mean(first["N1"]), run
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("lam, t_end", [(0.2, 4.0), (5.0, 6.0)])
 def test_small_G_lambda_theory_24x12(lam, t_end):

@@ -16,7 +16,8 @@ sys.path.insert(0, str(SCRIPTS))
      ["fig4.png", "fig6.png", "seed_table.md", "seed_table.csv", "runs.npz"]),
     ("converged_dinf", ["--G", "0.1", "--grids", "8x4,12x6,16x8", "--t-end", "0.3"], ["dinf.md", "dinf.csv", "dinf.png"]),
     ("converged_dinf", ["--G", "0.1", "--grids", "8x4,12x6", "--t-end", "0.3"], ["dinf.md"]),  # no Richardson: n/a
-    ("small_g_lambda", ["--lams", "5", "--meshes", "latlong:8x4", "--t-end", "0.3"], ["small_g.md", "small_g.csv"]),
+    ("small_g_lambda", ["--lams", "5", "--meshes", "latlong:8x4", "--t-end", "0.3", "--stresslet"],
+     ["small_g.md", "small_g.csv", "rheology.md"]),
     ("rheology_sweep", ["--quick"], ["rheology.md", "rheology.csv", "rheology.png"]),
     ("spheroids", ["--quick"], ["fig13.png", "fig14.png", "fig15.png", "fig16.png", "fig17.png", "spheroids.md"]),
     ("stability_report", ["--quick"], ["stability_report.md", "stability_report.csv", "stability_report.png"]),

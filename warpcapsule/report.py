@@ -92,10 +92,13 @@ def write_report(path, out=None, frames=None, field: str | None = None, movie: s
     tt = np.linspace(0, t[-1], 200) if len(t) > 1 else np.zeros(1)
     # the O(G) theory (theory.rotation_theory) for capsule 0's membrane, where it applies: a sphere, and with
     # bending only at lambda = 1 without prestress and with the rest or zero spontaneous curvature
-    rot = None
+    # and with the rotated part's feedback (feedback=True: (G tau)^2 / 2 off D, 7.6 % at lambda = 5, G = 0.0125;
+    # closer to runs there in D, Sigma_xy and N1: docs/method.md, the lambda section)
+    rot = rot_fb = None
     if sphere and len(t) > 1 and (not bent or (lam == 1 and pre == 0 and mem.spontaneous_curvature in ("rest", 0.0))):
-        rot = theory.rotation_theory(tt, G, law, C, lam=lam, rate=rate, prestress=pre, bending=mem.bending,
-                                     spontaneous_curvature=mem.spontaneous_curvature)
+        kw = dict(lam=lam, rate=rate, prestress=pre, bending=mem.bending, spontaneous_curvature=mem.spontaneous_curvature)
+        rot = theory.rotation_theory(tt, G, law, C, **kw)
+        rot_fb = theory.rotation_theory(tt, G, law, C, feedback=True, **kw)
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     # theta of the undeformed sphere at t = 0 is undefined (the trace is a circle): not drawn
     th_ok = slice(1, None) if sphere and len(t) > 1 else slice(None)
@@ -117,6 +120,8 @@ def write_report(path, out=None, frames=None, field: str | None = None, movie: s
         if not bent:
             ax[0].plot(tt, theory.D_theory(tt, G, law=law, C=C, lam=lam, prestress=pre, rate=rate), "k:",
                        label="linear theory")
+            if rot_fb is not None:
+                ax[0].plot(tt, rot_fb["D"], "k--", lw=0.8, label="with the rotated part's feedback")
         elif rot is not None:
             ax[0].axhline(theory.D_steady_bending(G, law, C, mem.bending, mem.spontaneous_curvature), color="k", ls=":",
                           lw=0.8, label="first-order steady D with bending")
@@ -161,12 +166,15 @@ def write_report(path, out=None, frames=None, field: str | None = None, movie: s
                          f"{np.asarray(run.diagnostics['volume'])[-1, c]:.6g} | {cc} |")
 
     if rot is not None and sched == [(0.0, 1.0)]:  # steady shear at the scene's rate k throughout
-        st = theory.steady_rheology(G, law, C, lam=lam, prestress=pre, bending=mem.bending,
-                                    spontaneous_curvature=mem.spontaneous_curvature)
+        kw = dict(lam=lam, prestress=pre, bending=mem.bending, spontaneous_curvature=mem.spontaneous_curvature)
+        st = theory.steady_rheology(G, law, C, **kw)
+        fb = theory.steady_rheology(G, law, C, feedback=True, **kw)
         lines += ["", "Small-deformation theory of this capsule in steady shear (theory.steady_rheology; capsule 0's "
                       f"membrane): D_xy = {st['D']:.5g} (first order), theta / pi = {0.25 + st['dtheta'] / np.pi:.5g}, "
-                      f"N1 = {st['N1']:.5g}, N2 = {st['N2']:.5g} (O(G), in Sigma^S_xy). A guide where G is small: "
-                      "docs/results.md compares it with runs."]
+                      f"N1 = {st['N1']:.5g}, N2 = {st['N2']:.5g} (O(G), in Sigma^S_xy); with the rotated part's "
+                      f"feedback (feedback=True) D_xy = {fb['D']:.5g}, theta / pi = {0.25 + fb['dtheta'] / np.pi:.5g}, "
+                      f"Sigma_xy = {fb['Sxy']:.5g}, N1 = {fb['N1']:.5g}. A guide where G is small: "
+                      "docs/method.md (the lambda section) compares both with runs."]
     stops = [t0 for (t0, r), (_, r_prev) in zip(scene.flow.schedule[1:], scene.flow.schedule[:-1])
              if r == 0 and r_prev != 0]
     if stops and len(t):  # a relaxation: the slowest time after the flow stops (relaxation.fit_relaxation)
@@ -237,6 +245,8 @@ def write_report(path, out=None, frames=None, field: str | None = None, movie: s
         if rot is not None:  # order 1 for Sigma_xy, O(G) for N1 (transient) and N2 (steady only)
             ax[0].plot(tt, rot["Sxy"], "k:", label="first-order theory")
             ax[1].plot(tt, rot["N1"], "k:", label=r"$O(G)$ theory")
+            for a, k in zip(ax[:2], ("Sxy", "N1")):
+                a.plot(tt, rot_fb[k], "k--", lw=0.8, label="with the rotated part's feedback")
             if sched == [(0.0, 1.0)]:  # steady shear at rate k throughout: the steady N2 over the late half only
                 st = theory.steady_rheology(G, law, C, lam=lam, prestress=pre, bending=mem.bending,
                                             spontaneous_curvature=mem.spontaneous_curvature)

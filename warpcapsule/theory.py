@@ -198,7 +198,10 @@ def mode_relaxation_times(l: int, law: str = "seed", C: float = 1.0, bending: fl
 #    0.71 % and 1.71 % above the theory with feedback at G = 0.005 and 0.0125 (latlong 24x12; 32x16 the
 #    same, 1.70 %), the O(G) residual, and 0.64 % and 6.0 % below the first-order theory (docs/method.md,
 #    the lambda section). The feedback also lowers Sigma_xy (0.989, 0.983, 0.960 at steady state) and N1
-#    (16.35 G at lambda = 5); only D is checked against runs. On the xy-trace r = 1 + J sin 2 phi + J' cos 2 phi, so
+#    (16.35 G at lambda = 5), and runs at lambda = 5 converge to those values, not to the first order's 1 and
+#    19.0 G (Richardson over latlong 24x12, 32x16: 0.9929 and 18.56 G against 0.9927 and 18.52 G at G = 0.005;
+#    0.9620 and 16.48 G against 0.9598 and 16.36 G at 0.0125, 48x24 0.9644 and 16.42 G), while it moves theta
+#    by under 0.04 % (y' = -A^-1 y at steady state either way; docs/method.md, the lambda section). On the xy-trace r = 1 + J sin 2 phi + J' cos 2 phi, so
 #    theta = pi/4 - atan2(J', J) / 2: theta - pi/4 = -6.0625 G at steady state at lambda = 1 for every law
 #    here (their linear moduli agree); -3.97 G at lambda = 0.2, -11.29 G at lambda = 3.
 # 2. The stresslet from the surface velocity. The particle stresslet is the far-field stresslet of the
