@@ -31,7 +31,7 @@ import numpy as np
 
 from warpcapsule import model as mdl
 from warpcapsule import scene as sc
-from warpcapsule import output, simulation, theory
+from warpcapsule import diagnostics, output, simulation, theory
 
 from fine_grids import mesh_keys, write_csv
 
@@ -57,10 +57,25 @@ def run_case(lam: float, mesh: str, G: float, t_end: float, prestress: float, de
     if stresslet:
         run = output.read_run(h5)
         out["rheology"] = {k: run.diagnostics[k][1:] for k in ("theta", "Sxy", "N1")}
+        out["rheology"]["theta_l2"] = l2_angles(s.model, h5, t)
         out["theory_first"], out["theory_feedback"] = first, fb
         out["steady_first"] = theory.steady_rheology(G, **kw)
         out["steady_feedback"] = theory.steady_rheology(G, feedback=True, **kw)
     return out
+
+
+def l2_angles(model, h5, t) -> np.ndarray:
+    """theta of the trace's l = 2 harmonic (diagnostics.trace_l2_angle: the theory's theta) at the frames
+    written after t = 0, which must be the times t."""
+    dg = diagnostics.Diagnostics(model)
+    with output.open_run(h5) as f:
+        np.testing.assert_allclose(f["frames/t"][1:], t, rtol=0, atol=1e-12)
+        X = f["frames/x"][1:]
+    out = []
+    for x in X:
+        zc = diagnostics.centroids(x, dg.tris, dg.w, dg.tstart)[0, 2]
+        out.append(diagnostics.trace_l2_angle(dg.families[0].trace(x, model.mesh, 0, zc) @ x))
+    return np.asarray(out)
 
 
 def steady_window(c: dict, window: float) -> dict:
@@ -71,8 +86,10 @@ def steady_window(c: dict, window: float) -> dict:
     m = t >= t[-1] - window - 1e-9
     get = {"run": lambda k: c["rheology"][k], "first": lambda k: c["theory_first"][k],
            "feedback": lambda k: c["theory_feedback"][k]}
-    return {src: {"dtheta": float(np.mean(f("theta")[m])) - np.pi / 4, "Sxy": float(np.mean(f("Sxy")[m])),
-                  "N1": float(np.mean(f("N1")[m]))} for src, f in get.items()}
+    out = {src: {"dtheta": float(np.mean(f("theta")[m])) - np.pi / 4, "Sxy": float(np.mean(f("Sxy")[m])),
+                 "N1": float(np.mean(f("N1")[m]))} for src, f in get.items()}
+    out["run"]["dtheta_l2"] = float(np.mean(c["rheology"]["theta_l2"][m])) - np.pi / 4
+    return out
 
 
 def write_tables(a, out: Path, rows: list, series: list, rheo: list):
@@ -96,13 +113,15 @@ def write_tables(a, out: Path, rows: list, series: list, rheo: list):
         md = [f"# Rheology at small G = {G:g} against the theory ({a.device}, neo-Hookean, prestress {a.prestress:g})", "",
               "Means over the last window of kt (latlong N x M: 4 pi / N, one passage of the trace's nodes) of the run, "
               "of theory.rotation_theory (first order) and of rotation_theory(feedback=True); theta - pi/4 and N1 "
-              "divided by G, Sigma_xy and N1 by Sigma^S_xy.", "",
-              "| lambda | mesh | status, kt | window kt | (theta - pi/4)/G: run, first, feedback | Sigma_xy: run, first, feedback | "
-              "N1/G: run, first, feedback |", "| --- | --- | --- | --- | --- | --- | --- |"]
+              "divided by G, Sigma_xy and N1 by Sigma^S_xy. theta is the run's (the longest radius of the trace), "
+              "theta_2 the phase of the trace's l = 2 harmonic (diagnostics.trace_l2_angle), the theory's theta.", "",
+              "| lambda | mesh | status, kt | window kt | (theta - pi/4)/G: run, first, feedback | (theta_2 - pi/4)/G: run | "
+              "Sigma_xy: run, first, feedback | N1/G: run, first, feedback |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
         for r in rheo:
-            cells = []
+            cells = [format(r["run"]["dtheta_l2"] / G, ".3f")]
             for k, scale, fmt in (("dtheta", G, ".3f"), ("Sxy", 1.0, ".4f"), ("N1", G, ".2f")):
                 cells.append(", ".join(format(r[src][k] / scale, fmt) for src in ("run", "first", "feedback")))
+            cells[0], cells[1] = cells[1], cells[0]  # theta (longest radius) before theta_2 (the l = 2 harmonic)
             md.append(f"| {r['lam']:g} | {r['mesh']} | {r['status']}, {r['kt']:.2f} | {r['window']:.2f} | " + " | ".join(cells) + " |")
         (out / "rheology.md").write_text("\n".join(md) + "\n")
 
@@ -145,7 +164,7 @@ def main(argv=None):
             print(rows[-1], flush=True)
             cols = dict(D=c["D"], first=c["first"], feedback=c["feedback"], sawtooth=c["sawtooth"])
             if a.stresslet:
-                cols.update({k: c["rheology"][k] for k in ("theta", "Sxy", "N1")})
+                cols.update({k: c["rheology"][k] for k in ("theta", "theta_l2", "Sxy", "N1")})
             series += [dict(G=a.G, lam=lam, mesh=mesh, t=float(t), **{k: float(v[i]) for k, v in cols.items()})
                        for i, t in enumerate(c["t"])]
             write_tables(a, out, rows, series, rheo)  # after each case: a long sweep keeps what it has

@@ -111,6 +111,27 @@ def deformation(pts: np.ndarray):
     return (L - B) / (L + B), theta, L, B, np.array([cx, cy])
 
 
+def trace_l2_angle(pts: np.ndarray) -> float:
+    """The inclination of the trace's l = 2 harmonic: r(phi) about the area centroid, r ~ r0 + a cos 2(phi - theta_2)
+    + ..., theta_2 in (-pi/2, pi/2]. This is the small-deformation theory's theta (theory.rotation_theory: r = 1 +
+    J sin 2 phi + J' cos 2 phi); deformation()'s theta, the direction of the longest radius, also carries the
+    higher harmonics (the l = 4 part, second order in G, turns it by about -0.45 G at lambda = 5 on 24x12:
+    docs/method.md, the lambda section) and the discrete trace's swing."""
+    spl, N = trace_spline(pts)
+    c = spl(np.linspace(0.0, N, TRACE_SAMPLES, endpoint=False))
+    xs, ys = c[:, 0], c[:, 1]
+    xn, yn = np.roll(xs, -1), np.roll(ys, -1)
+    cr = xs * yn - xn * ys
+    A = 0.5 * cr.sum()
+    cx, cy = ((xs + xn) * cr).sum() / (6 * A), ((ys + yn) * cr).sum() / (6 * A)
+    phi = np.arctan2(ys - cy, xs - cx)
+    r = np.hypot(xs - cx, ys - cy)
+    dphi = (np.roll(phi, -1) - np.roll(phi, 1) + np.pi) % (2 * np.pi) - np.pi  # central, on the closed curve
+    c2 = np.sign(A) * np.sum(r * np.exp(-2j * phi) * dphi)  # either orientation of the trace
+    th = -0.5 * float(np.angle(c2))
+    return th - np.pi if th > np.pi / 2 else th
+
+
 def volume_area(x: np.ndarray, tris: np.ndarray, weight: np.ndarray, tri_start: np.ndarray):
     """Per-capsule enclosed volume and area of the triangulation (quads split both ways, weight 1/2)."""
     a, b, c = x[tris[:, 0]], x[tris[:, 1]], x[tris[:, 2]]

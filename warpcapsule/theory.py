@@ -228,6 +228,9 @@ def mode_relaxation_times(l: int, law: str = "seed", C: float = 1.0, bending: fl
 #    this); in a transient, N2 at O(G) would need the second-order displacement's rate, which depends
 #    on the nonlinear law, so only its steady value is given. tests/test_theory_rheology.py checks the
 #    integrals by quadrature, the order-1 stresslet against stresslet_theory, and all three against runs.
+#    theta here is the phase of the trace's l = 2 harmonic (diagnostics.trace_l2_angle). A run's theta, the
+#    direction of the longest radius, differs from it at O(G): the second-order shape's l = 4 part, O(G^2) in
+#    r, turns the longest radius by O(G) (about -0.5 G at lambda = 5; docs/method.md, the lambda section).
 
 
 def _l2_system(G: float, law: str = "seed", C: float = 1.0, lam: float = 1.0, prestress: float = 0.0,
