@@ -59,8 +59,6 @@ def run_case(lam: float, mesh: str, G: float, t_end: float, prestress: float, de
         out["rheology"] = {k: run.diagnostics[k][1:] for k in ("theta", "Sxy", "N1")}
         out["rheology"]["theta_l2"] = l2_angles(s.model, h5, t)
         out["theory_first"], out["theory_feedback"] = first, fb
-        out["steady_first"] = theory.steady_rheology(G, **kw)
-        out["steady_feedback"] = theory.steady_rheology(G, feedback=True, **kw)
     return out
 
 
@@ -118,10 +116,10 @@ def write_tables(a, out: Path, rows: list, series: list, rheo: list):
               "| lambda | mesh | status, kt | window kt | (theta - pi/4)/G: run, first, feedback | (theta_2 - pi/4)/G: run | "
               "Sigma_xy: run, first, feedback | N1/G: run, first, feedback |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
         for r in rheo:
-            cells = [format(r["run"]["dtheta_l2"] / G, ".3f")]
-            for k, scale, fmt in (("dtheta", G, ".3f"), ("Sxy", 1.0, ".4f"), ("N1", G, ".2f")):
-                cells.append(", ".join(format(r[src][k] / scale, fmt) for src in ("run", "first", "feedback")))
-            cells[0], cells[1] = cells[1], cells[0]  # theta (longest radius) before theta_2 (the l = 2 harmonic)
+            def trio(k, scale, fmt):
+                return ", ".join(format(r[src][k] / scale, fmt) for src in ("run", "first", "feedback"))
+            cells = [trio("dtheta", G, ".3f"), format(r["run"]["dtheta_l2"] / G, ".3f"), trio("Sxy", 1.0, ".4f"),
+                     trio("N1", G, ".2f")]
             md.append(f"| {r['lam']:g} | {r['mesh']} | {r['status']}, {r['kt']:.2f} | {r['window']:.2f} | " + " | ".join(cells) + " |")
         (out / "rheology.md").write_text("\n".join(md) + "\n")
 

@@ -140,12 +140,17 @@ def test_initial_slope_of_D_against_lambda():
         np.testing.assert_allclose((D[j] - D[i]) / (t[j] - t[i]), 5 / (2 * (2 * lam + 3)), rtol=0.01)
 
 
-def small_G_run(lam, grid, t_end, G=0.0125):
-    """A neo-Hookean capsule at small G on a latlong grid (dt = "auto", a frame every 0.1 kt): t, D_xy and
-    the two theories at those times, first order (theory.D_theory) and with the rotated part's feedback."""
+def small_G_model(lam, grid, t_end, G=0.0125, **out):
+    """A neo-Hookean capsule at small G on a latlong grid, dt = "auto"; `out` the output keys."""
     d = {"capsule": {"grid": grid}, "membrane": {"law": "neo-hookean", "G": G}, "flow": {"viscosity_ratio": lam},
-         "time": {"t_end": t_end, "dt": "auto"}, "output": {"interval": 0.1}}
-    sim = simulation.Simulation(Model.from_scene(sc.from_dict(d)))
+         "time": {"t_end": t_end, "dt": "auto"}, "output": out}
+    return Model.from_scene(sc.from_dict(d))
+
+
+def small_G_run(lam, grid, t_end, G=0.0125):
+    """small_G_model with a frame every 0.1 kt: t, D_xy and the two theories at those times, first order
+    (theory.D_theory) and with the rotated part's feedback."""
+    sim = simulation.Simulation(small_G_model(lam, grid, t_end, G, interval=0.1))
     assert sim.run().status == "completed"
     t, D = sim.series("t")[1:], sim.series("D_xy")[1:]
     return (t, D, theory.D_theory(t, G, law="neo-hookean", lam=lam),
@@ -178,9 +183,8 @@ def test_small_G_stresslet_follows_the_feedback_at_lambda_5(tmp_path):
     from warpcapsule import output
 
     G, lam = 0.0125, 5.0
-    d = {"capsule": {"grid": [24, 12]}, "membrane": {"law": "neo-hookean", "G": G}, "flow": {"viscosity_ratio": lam},
-         "time": {"t_end": 3.0, "dt": "auto"}, "output": {"interval": 0.02, "stresslet": True, "xdmf": False}}
-    sim = simulation.Simulation(Model.from_scene(sc.from_dict(d)), path=tmp_path / "s.h5")
+    sim = simulation.Simulation(small_G_model(lam, [24, 12], 3.0, G, interval=0.02, stresslet=True, xdmf=False),
+                                path=tmp_path / "s.h5")
     assert sim.run().status == "completed"
     r = output.read_run(tmp_path / "s.h5")
     t = r.t

@@ -77,18 +77,22 @@ def trace_spline(pts: np.ndarray):
     return CubicSpline(s, closed, bc_type="periodic"), N
 
 
-def deformation(pts: np.ndarray):
-    """(D_xy, theta, L, B, centroid) of the closed trace through `pts` (N, 2 or 3)."""
+def _dense_trace(pts: np.ndarray):
+    """The trace's periodic spline (spl, N) on TRACE_SAMPLES parameter values ss: the points xs, ys, the signed
+    area A and the area centroid (cx, cy) of the closed curve (Green's theorem on the dense polygon)."""
     spl, N = trace_spline(pts)
     ss = np.linspace(0.0, N, TRACE_SAMPLES, endpoint=False)
     c = spl(ss)
-    # area centroid of the closed curve (Green's theorem on the dense polygon)
     xs, ys = c[:, 0], c[:, 1]
     xn, yn = np.roll(xs, -1), np.roll(ys, -1)
     cr = xs * yn - xn * ys
     A = 0.5 * cr.sum()
-    cx = ((xs + xn) * cr).sum() / (6 * A)
-    cy = ((ys + yn) * cr).sum() / (6 * A)
+    return spl, N, ss, xs, ys, A, ((xs + xn) * cr).sum() / (6 * A), ((ys + yn) * cr).sum() / (6 * A)
+
+
+def deformation(pts: np.ndarray):
+    """(D_xy, theta, L, B, centroid) of the closed trace through `pts` (N, 2 or 3)."""
+    spl, N, ss, xs, ys, A, cx, cy = _dense_trace(pts)
     r = np.hypot(xs - cx, ys - cy)
 
     def refine(k):
@@ -117,13 +121,7 @@ def trace_l2_angle(pts: np.ndarray) -> float:
     J sin 2 phi + J' cos 2 phi); deformation()'s theta, the direction of the longest radius, also carries the
     higher harmonics (the l = 4 part, second order in G, turns it by about -0.45 G at lambda = 5 on 24x12:
     docs/method.md, the lambda section) and the discrete trace's swing."""
-    spl, N = trace_spline(pts)
-    c = spl(np.linspace(0.0, N, TRACE_SAMPLES, endpoint=False))
-    xs, ys = c[:, 0], c[:, 1]
-    xn, yn = np.roll(xs, -1), np.roll(ys, -1)
-    cr = xs * yn - xn * ys
-    A = 0.5 * cr.sum()
-    cx, cy = ((xs + xn) * cr).sum() / (6 * A), ((ys + yn) * cr).sum() / (6 * A)
+    _, _, _, xs, ys, A, cx, cy = _dense_trace(pts)
     phi = np.arctan2(ys - cy, xs - cx)
     r = np.hypot(xs - cx, ys - cy)
     dphi = (np.roll(phi, -1) - np.roll(phi, 1) + np.pi) % (2 * np.pi) - np.pi  # central, on the closed curve

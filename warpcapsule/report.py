@@ -165,7 +165,8 @@ def write_report(path, out=None, frames=None, field: str | None = None, movie: s
             lines.append(f"| {c} | {run.D_xy[-1, c]:.5g} | {run.theta[-1, c] / np.pi:.5g} | "
                          f"{np.asarray(run.diagnostics['volume'])[-1, c]:.6g} | {cc} |")
 
-    if rot is not None and sched == [(0.0, 1.0)]:  # steady shear at the scene's rate k throughout
+    st = None  # the steady theory: steady shear at the scene's rate k throughout (the summary, the N2 line)
+    if rot is not None and sched == [(0.0, 1.0)]:
         kw = dict(lam=lam, prestress=pre, bending=mem.bending, spontaneous_curvature=mem.spontaneous_curvature)
         st = theory.steady_rheology(G, law, C, **kw)
         fb = theory.steady_rheology(G, law, C, feedback=True, **kw)
@@ -247,9 +248,7 @@ def write_report(path, out=None, frames=None, field: str | None = None, movie: s
             ax[1].plot(tt, rot["N1"], "k:", label=r"$O(G)$ theory")
             for a, k in zip(ax[:2], ("Sxy", "N1")):
                 a.plot(tt, rot_fb[k], "k--", lw=0.8, label="with the rotated part's feedback")
-            if sched == [(0.0, 1.0)]:  # steady shear at rate k throughout: the steady N2 over the late half only
-                st = theory.steady_rheology(G, law, C, lam=lam, prestress=pre, bending=mem.bending,
-                                            spontaneous_curvature=mem.spontaneous_curvature)
+            if st is not None:  # the steady N2 over the late half only
                 ax[2].hlines(st["N2"], 0.5 * t[-1], t[-1], color="k", ls=":", lw=0.8,
                              label=rf"$O(G)$ theory, steady: ${st['N2'] / G:.3f}\,G$")
                 ax[2].legend(fontsize=7, loc="upper right")
