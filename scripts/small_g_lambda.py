@@ -31,7 +31,7 @@ import numpy as np
 
 from warpcapsule import model as mdl
 from warpcapsule import scene as sc
-from warpcapsule import diagnostics, output, simulation, theory
+from warpcapsule import output, simulation, theory
 
 from fine_grids import mesh_keys, write_csv
 
@@ -57,23 +57,9 @@ def run_case(lam: float, mesh: str, G: float, t_end: float, prestress: float, de
     if stresslet:
         run = output.read_run(h5)
         out["rheology"] = {k: run.diagnostics[k][1:] for k in ("theta", "Sxy", "N1")}
-        out["rheology"]["theta_l2"] = l2_angles(s.model, h5, t)
+        out["rheology"]["theta_l2"] = run.diagnostics["theta_2"][1:]  # the trace's l = 2 phase: the theory's theta
         out["theory_first"], out["theory_feedback"] = first, fb
     return out
-
-
-def l2_angles(model, h5, t) -> np.ndarray:
-    """theta of the trace's l = 2 harmonic (diagnostics.trace_l2_angle: the theory's theta) at the frames
-    written after t = 0, which must be the times t."""
-    dg = diagnostics.Diagnostics(model)
-    with output.open_run(h5) as f:
-        np.testing.assert_allclose(f["frames/t"][1:], t, rtol=0, atol=1e-12)
-        X = f["frames/x"][1:]
-    out = []
-    for x in X:
-        zc = diagnostics.centroids(x, dg.tris, dg.w, dg.tstart)[0, 2]
-        out.append(diagnostics.trace_l2_angle(dg.families[0].trace(x, model.mesh, 0, zc) @ x))
-    return np.asarray(out)
 
 
 def steady_window(c: dict, window: float) -> dict:

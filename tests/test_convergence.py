@@ -58,7 +58,7 @@ def test_linear_theory_relaxation_time_limit():
 def test_command_on_a_tiny_ladder(tmp_path, capsys):
     out = tmp_path / "conv"
     rc = cli.main(["convergence", "--set", "time.t_end=0.2", "--grids", "8x4,12x6,16x8", "--dts", "0.02,0.01,0.005",
-                   "--integrators", "rk2,euler", "--outputs", "D_xy@0.2,volume", "--out", str(out)])
+                   "--integrators", "rk2,euler", "--outputs", "D_xy@0.2,volume,theta_inf,theta2_inf", "--out", str(out)])
     assert rc == 0
     for f in ("convergence.csv", "convergence.md", "convergence.png"):
         assert (out / f).exists()
@@ -66,6 +66,12 @@ def test_command_on_a_tiny_ladder(tmp_path, capsys):
     assert "time rk2 fp64" in text and "time euler fp64" in text
     rows = (out / "convergence.csv").read_text().strip().splitlines()
     assert len(rows) == 1 + 3 + 3 + 3  # header, space ladder (auto), rk2 and euler time ladders
+    import csv
+
+    with open(out / "convergence.csv") as fh:
+        table = list(csv.DictReader(fh))
+    for r in table:  # the two inclinations (in pi) of a shape that is nearly an ellipse agree closely
+        assert 0.0 < float(r["theta2_inf"]) < 0.25 and abs(float(r["theta2_inf"]) - float(r["theta_inf"])) < 0.01, r
 
 
 def test_bad_output_name(capsys):

@@ -202,3 +202,21 @@ def test_a_geodesic_run_resumes_with_the_trace_it_was_written_with(tmp_path, wri
     with h5py.File(new, "r") as f:
         assert int(f.attrs["trace_resample"]) == msh.TRACE_RESAMPLE
         assert f["frames"]["trace_xy"].shape[1] == msh.TRACE_RESAMPLE * n_old // written
+
+
+def test_a_file_without_a_later_diagnostic_resumes_with_its_rows_aligned(tmp_path, references):
+    """A file written before a diagnostic existed (here /diagnostics/theta_2, deleted from a run to kt = 1)
+    resumes to kt = 2: the new dataset gets NaN for the frames before the resume and the values of the
+    uninterrupted run after it, so every row still belongs to the frame of the same row of t; every other
+    dataset is bit-identical to the uninterrupted run's."""
+    p = tmp_path / "old.h5"
+    assert run_to(p, 1.0, **CASES["rk2"]).ok
+    with h5py.File(p, "r+") as f:
+        n = int(f.attrs["complete_frames"])
+        del f["diagnostics"]["theta_2"]
+    assert simulation.Simulation.resume(p, t_end=2.0).run().ok
+    a, b = datasets(p), datasets(references["rk2"])
+    th, ref = a.pop("diagnostics/theta_2"), b.pop("diagnostics/theta_2")
+    assert th.shape == ref.shape == (len(a["diagnostics/t"]), 1)
+    assert np.isnan(th[:n]).all() and np.array_equal(th[n:], ref[n:])
+    assert_same(a, b)

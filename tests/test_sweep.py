@@ -16,7 +16,7 @@ from warpcapsule import cli, sweep
 FAST = """
 description = "a 4-point test sweep"
 base = "default"
-outputs = ["D_inf", "theta_inf", "D_spread", "t", "status", "wall", "steps"]
+outputs = ["D_inf", "theta_inf", "theta2_inf", "D_spread", "t", "status", "wall", "steps"]
 window = 0.1
 [axes]
 "membrane.G" = [0.05, 0.1]
@@ -109,8 +109,9 @@ def test_a_sweep_on_two_workers_gives_the_runs_made_one_by_one_and_reruns_nothin
     assert [r["status"] for r in rows] == ["completed"] * 4 and all(r["action"] == "ran" for r in rows)
     ref = one_by_one(sw, tmp_path)
     for r, s in zip(rows, ref):
-        for o in ("D_inf", "theta_inf", "D_spread", "t", "steps"):
+        for o in ("D_inf", "theta_inf", "theta2_inf", "D_spread", "t", "steps"):
             np.testing.assert_allclose(r[o], s[o], rtol=1e-12, atol=0, err_msg=o)
+        assert 0.0 < r["theta2_inf"] < 0.25 and abs(r["theta2_inf"] - r["theta_inf"]) < 0.01  # both in pi
     assert len({r["D_inf"] for r in rows}) == len(rows)  # the axes took effect: every point differs
     # the tables: one row per point, the axis values and outputs, readable by csv and json
     with open(out / "summary.csv") as fh:

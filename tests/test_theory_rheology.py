@@ -168,7 +168,7 @@ def test_the_rotated_parts_feedback_is_second_order(lam):
 
 def small_G_run(path, grid, lam=1.0, G=0.005, t_end=0.95):
     """A capsule at small G (the seed's law; slow l = 2 time 12.1 G, so steady from kt 0.3) with the
-    stresslet every 0.01 kt, written to `path`: the series t, D_xy, theta, Sxy, N1, N2 read back."""
+    stresslet every 0.01 kt, written to `path`: the series t, D_xy, theta, theta_2, Sxy, N1, N2 read back."""
     import warpcapsule
     from warpcapsule import output
 
@@ -178,7 +178,8 @@ def small_G_run(path, grid, lam=1.0, G=0.005, t_end=0.95):
                                                "output.xdmf": False})
     assert warpcapsule.simulate(scene, path).result.status == "completed"
     r = output.read_run(path)
-    return {"t": r.t, "D_xy": r.D_xy, "theta": r.theta, **{k: r.diagnostics[k] for k in ("Sxy", "N1", "N2")}}
+    return {"t": r.t, "D_xy": r.D_xy, "theta": r.theta, "theta_2": r.theta_2,
+            **{k: r.diagnostics[k] for k in ("Sxy", "N1", "N2")}}
 
 
 def steady_means(s, grid_n, t0=0.4):
@@ -191,16 +192,22 @@ def steady_means(s, grid_n, t0=0.4):
 
 def test_a_run_at_small_G_follows_the_O_G_theory(tmp_path):
     """Seed's law, G = 0.005, 24 x 12 (measured: N1 19.46 G against 19.0 G, N2 -4.26 G against -4.143 G,
-    theta - pi/4 = -6.41 G against -6.06 G, Sigma_xy 1.010 against 1, D_xy 6.284 G against 6.25 G; the
-    transient N1 within 1.7 % for 0.02 < kt <= 0.2: 2.4 % at 0.02, 1.2 % at 0.2). Tolerances: these with a margin, each far below the size of
-    the effect (N1 = 0 and N2 = 0 are what a first-order theory says; the seed's 14.86 G is 22 % off)."""
+    theta_2 - pi/4 = -6.23 G against -6.06 G (theta_2: the trace's l = 2 phase, the theory's theta; theta, the
+    longest radius, -6.41 G, carries the l = 4 part and swings 0.82 G over a passage of the trace's nodes where
+    theta_2 swings 0.063 G), Sigma_xy 1.010 against 1, D_xy 6.284 G against 6.25 G; the transient N1 within
+    1.7 % for 0.02 < kt <= 0.2: 2.4 % at 0.02, 1.2 % at 0.2). Tolerances: these with a margin, each far below
+    the size of the effect (N1 = 0 and N2 = 0 are what a first-order theory says; the seed's 14.86 G is 22 %
+    off)."""
     G = 0.005
     s = small_G_run(tmp_path / "g.h5", (24, 12), G=G)
     m = steady_means(s, 24)
     th = theory.steady_rheology(G)
     np.testing.assert_allclose(m["N1"], th["N1"], rtol=0.04)
     np.testing.assert_allclose(m["N2"], th["N2"], rtol=0.05)
+    np.testing.assert_allclose(m["theta_2"] - np.pi / 4, th["dtheta"], rtol=0.04)
     np.testing.assert_allclose(m["theta"] - np.pi / 4, th["dtheta"], rtol=0.1)
+    late = s["t"] >= 0.4
+    assert np.ptp(s["theta_2"][late]) < 0.25 * np.ptp(s["theta"][late])
     np.testing.assert_allclose(m["Sxy"], 1.0, rtol=0.02)
     np.testing.assert_allclose(m["D_xy"], th["D"], rtol=0.01)
     early = (s["t"] > 0.02) & (s["t"] <= 0.2)
@@ -209,12 +216,14 @@ def test_a_run_at_small_G_follows_the_O_G_theory(tmp_path):
 
 
 def test_the_viscosity_ratio_turns_the_capsule_but_leaves_N1(tmp_path):
-    """lambda = 3 (double layer), 16 x 8, G = 0.005: theta - pi/4 = -10.96 G against -11.29 G (lambda = 1:
-    -6.06 G), N1 = 19.35 G against 19.0 G for every lambda (measured)."""
+    """lambda = 3 (double layer), 16 x 8, G = 0.005: theta_2 - pi/4 = -11.42 G (theta, the longest radius:
+    -10.96 G) against -11.29 G (lambda = 1: -6.06 G), N1 = 19.35 G against 19.0 G for every lambda
+    (measured)."""
     G = 0.005
     m = steady_means(small_G_run(tmp_path / "l.h5", (16, 8), lam=3.0, G=G), 16)
     th = theory.steady_rheology(G, lam=3.0)
     np.testing.assert_allclose(th["N1"], theory.steady_rheology(G)["N1"], rtol=1e-12)
+    np.testing.assert_allclose(m["theta_2"] - np.pi / 4, th["dtheta"], rtol=0.025)
     np.testing.assert_allclose(m["theta"] - np.pi / 4, th["dtheta"], rtol=0.06)
     np.testing.assert_allclose(m["N1"], th["N1"], rtol=0.04)
 

@@ -337,8 +337,8 @@ def cmd_convergence(args) -> int:
     mdl.check_device(args.device)
     outputs = args.outputs.split(",")
     for o in outputs:
-        if not (o.startswith("D_xy@") or o in ("D_inf", "theta_inf", "volume", "Sxy")):
-            raise SceneError(f"--outputs {o!r}: allowed D_xy@T, D_inf, theta_inf, volume, Sxy")
+        if not (o.startswith("D_xy@") or o in ("D_inf", "theta_inf", "theta2_inf", "volume", "Sxy")):
+            raise SceneError(f"--outputs {o!r}: allowed D_xy@T, D_inf, theta_inf, theta2_inf, volume, Sxy")
         if o.startswith("D_xy@"):
             _numbers(o.split("@", 1)[1], f"--outputs {o!r}: T")
     out = Path(args.out)
@@ -446,7 +446,7 @@ def main(argv=None) -> int:
     q.add_argument("--tols", default=None, help='tolerances for dt = "auto" instead of --dts, loose to tight')
     q.add_argument("--integrators", default="rk2")
     q.add_argument("--precisions", default="fp64")
-    q.add_argument("--outputs", default="D_inf", help="D_xy@T, D_inf, theta_inf, volume, Sxy (comma-separated)")
+    q.add_argument("--outputs", default="D_inf", help="D_xy@T, D_inf, theta_inf, theta2_inf, volume, Sxy (comma-separated)")
     q.add_argument("--out", default="convergence", help="folder for convergence.{csv,md,png}")
     q.add_argument("--reanalyse", default=None, metavar="FOLDER", help="re-analyse a finished study's convergence.csv")
     q.set_defaults(func=cmd_convergence)

@@ -4,7 +4,8 @@ A study reruns a scene over a ladder of grids, over time steps (fixed dt) or tol
 "auto"), over integrators and precisions. Each run gives chosen outputs:
   D_xy@T     D_xy at kt = T (cubic interpolation between frames)
   D_inf      mean of D_xy over the last unit of kt (a steady value)
-  theta_inf  mean of theta / pi over the last unit of kt
+  theta_inf  mean of theta / pi over the last unit of kt (after t = 0)
+  theta2_inf mean of theta_2 / pi (the phase of the trace's l = 2 harmonic) over the last unit of kt (after t = 0)
   volume     largest |V/V0 - 1| over the run
   Sxy        Sigma_xy / Sigma^S at the end (turns the stresslet on)
 and its wall time, steps, seconds per step and device. The reference of an output is the Richardson
@@ -76,13 +77,14 @@ def output_value(name: str, s) -> float:
         return float(CubicSpline(t, s.series("D_xy"))(T))
     if name == "D_inf":
         return float(s.series("D_xy")[t >= t[-1] - 1.0].mean())
-    if name == "theta_inf":
-        return float((s.series("theta")[t >= t[-1] - 1.0] / math.pi).mean())
+    if name in ("theta_inf", "theta2_inf"):  # not the frame at t = 0: a sphere's trace is a circle, its theta noise
+        sel = (t >= t[-1] - 1.0) & ((t > 0) if len(t) > 1 else True)
+        return float((s.series("theta" if name == "theta_inf" else "theta_2")[sel] / math.pi).mean())
     if name == "volume":
         return float(np.abs(s.series("volume") - 1.0).max())
     if name == "Sxy":
         return float(s.last_frame["Sxy"][0])
-    raise ValueError(f"--outputs {name!r}: allowed D_xy@T, D_inf, theta_inf, volume, Sxy")
+    raise ValueError(f"--outputs {name!r}: allowed D_xy@T, D_inf, theta_inf, theta2_inf, volume, Sxy")
 
 
 @dataclass

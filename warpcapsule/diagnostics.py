@@ -8,7 +8,8 @@ nearest nodes; on the geodesic mesh, the surface's edges crossing the plane give
 resampled evenly in arc length. The crossing points are joined by a periodic cubic spline in their
 index; L and B are taken on 2048 points of the spline and refined by a parabola through the
 extremum and its neighbours. theta is the inclination of the
-direction of L to the x axis, in (-pi/2, pi/2].
+direction of L to the x axis, in (-pi/2, pi/2]; theta_2 the phase of the l = 2 harmonic of r(phi) on
+the same points (trace_l2_angle), the small-deformation theory's theta.
 """
 
 from __future__ import annotations
@@ -92,7 +93,11 @@ def _dense_trace(pts: np.ndarray):
 
 def deformation(pts: np.ndarray):
     """(D_xy, theta, L, B, centroid) of the closed trace through `pts` (N, 2 or 3)."""
-    spl, N, ss, xs, ys, A, cx, cy = _dense_trace(pts)
+    return _deformation(_dense_trace(pts))
+
+
+def _deformation(dense):
+    spl, N, ss, xs, ys, A, cx, cy = dense
     r = np.hypot(xs - cx, ys - cy)
 
     def refine(k):
@@ -120,8 +125,12 @@ def trace_l2_angle(pts: np.ndarray) -> float:
     + ..., theta_2 in (-pi/2, pi/2]. This is the small-deformation theory's theta (theory.rotation_theory: r = 1 +
     J sin 2 phi + J' cos 2 phi); deformation()'s theta, the direction of the longest radius, also carries the
     higher harmonics (the l = 4 part, second order in G, turns it by about -0.45 G at lambda = 5 on 24x12:
-    docs/method.md, the lambda section) and the discrete trace's swing."""
-    _, _, _, xs, ys, A, cx, cy = _dense_trace(pts)
+    docs/method.md, the lambda section) and the discrete trace's swing. /diagnostics/theta_2 of a run."""
+    return _l2_angle(_dense_trace(pts))
+
+
+def _l2_angle(dense) -> float:
+    _, _, _, xs, ys, A, cx, cy = dense
     phi = np.arctan2(ys - cy, xs - cx)
     r = np.hypot(xs - cx, ys - cy)
     dphi = (np.roll(phi, -1) - np.roll(phi, 1) + np.pi) % (2 * np.pi) - np.pi  # central, on the closed curve
@@ -217,7 +226,7 @@ def sawtooth(x: np.ndarray, rings: np.ndarray, meridians: np.ndarray) -> float:
 class Diagnostics:
     """Per-frame scalars for every capsule of a model."""
 
-    names = ("D_xy", "theta", "volume", "area", "umax", "L", "B", "sawtooth")
+    names = ("D_xy", "theta", "theta_2", "volume", "area", "umax", "L", "B", "sawtooth")
 
     def __init__(self, model):
         self.model = model
@@ -239,8 +248,10 @@ class Diagnostics:
         out["area"] = S / self.S0
         for c in range(mesh.n_capsules):
             fam = self.families[c]
-            D, th, L, B, _ = deformation(fam.trace(x, mesh, c, cen[c, 2]) @ x)
+            dense = _dense_trace(fam.trace(x, mesh, c, cen[c, 2]) @ x)
+            D, th, L, B, _ = _deformation(dense)
             out["D_xy"][c], out["theta"][c], out["L"][c], out["B"][c] = D, th, L, B
+            out["theta_2"][c] = _l2_angle(dense)
             out["sawtooth"][c] = fam.roughness(x, mesh, c)
             if u is not None:
                 n0, n1 = mesh.capsule_node_start[c], mesh.capsule_node_start[c + 1]

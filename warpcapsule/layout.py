@@ -39,6 +39,9 @@ DATASETS = {
     ("diagnostics", "D_xy"): ("1", "Taylor deformation (L - B)/(L + B) of the trace in the plane z = z_c "
                               "(seed §4.2)", _FC),
     ("diagnostics", "theta"): ("rad", "inclination of the trace's major axis to x, in (-pi/2, pi/2]", _FC),
+    ("diagnostics", "theta_2"): ("rad", "phase of the l = 2 harmonic of the trace's r(phi) about its centroid, in "
+                                 "(-pi/2, pi/2]: the small-deformation theory's theta (theta, the longest radius, "
+                                 "also carries the higher harmonics)", _FC),
     ("diagnostics", "L"): ("a", "largest distance of the trace from its centroid", _FC),
     ("diagnostics", "B"): ("a", "smallest distance of the trace from its centroid", _FC),
     ("diagnostics", "volume"): ("V0", "enclosed volume / unstressed volume", _FC),

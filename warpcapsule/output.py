@@ -239,8 +239,15 @@ class H5Writer:
         value = np.asarray(value)
         if name not in group:
             chunks = (1,) + value.shape if value.size > 64 else (256,) + value.shape
-            ds = group.create_dataset(name, shape=(0,) + value.shape, maxshape=(None,) + value.shape,
-                                      dtype=value.dtype, chunks=chunks)
+            # a frame dataset new to a resumed file (written by an older version): the frames before have
+            # no value, NaN (0 for integers), so every row still belongs to the frame of the same row of t
+            before = 0
+            if name != "t" and group.name in ("/diagnostics", "/frames") and "t" in group \
+                    and describe(group.name.strip("/"), name)[2][0] == "frame":
+                before = group["t"].shape[0] - 1
+            fill = np.nan if value.dtype.kind in "fc" else 0
+            ds = group.create_dataset(name, shape=(before,) + value.shape, maxshape=(None,) + value.shape,
+                                      dtype=value.dtype, chunks=chunks, fillvalue=fill)
             self._describe(ds, group, name)
         ds = group[name]
         k = ds.shape[0]

@@ -1,7 +1,8 @@
 """`warpcapsule report OUT.h5`: PNG figures and a markdown summary of a run.
 
 Figures (each only when the run wrote what it needs):
-  deformation.png   D_xy and theta against kt (seed Fig. 4, 8), with the linear theory for a sphere
+  deformation.png   D_xy and theta (and theta_2, the l = 2 phase) against kt (seed Fig. 4, 8), with the
+                    linear theory for a sphere
   trace.png         along the xy-trace at the last frame with fields: u_t, h'/h, T1, T2 against the
                     meridional angle (Fig. 9, 16), with the rigid-sphere T2 = 2.5 sin 2 theta and the
                     linear theory's thickness
@@ -104,7 +105,9 @@ def write_report(path, out=None, frames=None, field: str | None = None, movie: s
     th_ok = slice(1, None) if sphere and len(t) > 1 else slice(None)
     if nc == 1:
         ax[0].plot(t, col(run.D_xy), label=f"G = {G:g}")
-        ax[1].plot(t[th_ok], col(run.theta)[th_ok] / np.pi)
+        ax[1].plot(t[th_ok], col(run.theta)[th_ok] / np.pi, label=r"$\theta$ (longest radius)")
+        if "theta_2" in run.diagnostics:  # written since the l = 2 phase was added; older files lack it
+            ax[1].plot(t[th_ok], col(run.theta_2)[th_ok] / np.pi, lw=0.9, label=r"$\theta_2$ (the trace's $l = 2$ part)")
     else:  # every capsule (the theory lines below are capsule 0's membrane's)
         for c in range(nc):
             ax[0].plot(t, run.D_xy[:, c], lw=0.9, label=f"capsule {c}" if nc <= 8 else None)
@@ -150,12 +153,12 @@ def write_report(path, out=None, frames=None, field: str | None = None, movie: s
              f"device {run.attrs.get('device')}, {run.attrs.get('precision')}, wall time "
              f"{float(run.attrs.get('wall_time', np.nan)):.1f} s, {int(run.attrs.get('steps', 0))} steps",
              "", "| quantity | final | mean over the last kt | spread over the last kt |", "| --- | --- | --- | --- |"]
-    for k in ("D_xy", "theta", "volume", "area", "Sxy", "N1", "N2", "intrinsic_viscosity", "T_prime", "u_t_mean",
+    for k in ("D_xy", "theta", "theta_2", "volume", "area", "Sxy", "N1", "N2", "intrinsic_viscosity", "T_prime", "u_t_mean",
               "T_max", "thickness_min", "stresslet_AB", "sawtooth"):
         if k in run.diagnostics and len(t):
-            y = col(run.diagnostics[k]) / (np.pi if k == "theta" else 1.0)
+            y = col(run.diagnostics[k]) / (np.pi if k.startswith("theta") else 1.0)
             m, s = late(t, y)
-            name = "theta / pi" if k == "theta" else k
+            name = f"{k} / pi" if k.startswith("theta") else k
             lines.append(f"| {name} | {y[-1]:.5g} | {m:.5g} | {s:.2g} |")
     if nc > 1 and len(t):  # the table above is capsule 0's: every capsule's final values
         lines += ["", "| capsule | D_xy | theta / pi | volume | centroid (a) |", "| --- | --- | --- | --- | --- |"]

@@ -48,7 +48,7 @@ from .state import State
 log = logging.getLogger(__name__)
 
 NONFINITE_REJECTIONS = 8  # adaptive steps: rejections in a row for a non-finite estimate before the stop (h / 0.2^8)
-HISTORY = ("t", "D_xy", "theta", "volume", "area", "umax", "sawtooth")
+HISTORY = ("t", "D_xy", "theta", "theta_2", "volume", "area", "umax", "sawtooth")
 
 
 @dataclass
@@ -503,7 +503,10 @@ class Simulation:
         writer = H5Writer.reopen(path, model, t_end)
         state = State.from_h5(writer.f["checkpoint"], n - 1, model)
         diag = writer.f["diagnostics"]
-        history = {k: (list(diag[k][:n]) if k == "t" else [np.atleast_1d(r) for r in diag[k][:n]]) for k in HISTORY}
+        # a series an older version did not write (theta_2) is NaN before the resume, as in the file (output._append)
+        nan = np.full(model.mesh.n_capsules, np.nan)
+        history = {k: (list(diag[k][:n]) if k == "t" else [np.atleast_1d(r) for r in diag[k][:n]] if k in diag
+                       else [nan.copy() for _ in range(n)]) for k in HISTORY}
         sim = cls(model, writer=writer, state=state, history=history, **kw)
         sim.last_frame = {k: ds[n - 1] for k, ds in diag.items() if ds.dims[0].label == "frame"}
         return sim

@@ -67,7 +67,9 @@ log = logging.getLogger(__name__)
 
 OUTPUTS = {
     "D_inf": "Taylor deformation D_xy averaged over the last `window` of kt (mean over capsules)",
-    "theta_inf": "inclination theta / pi averaged over the last `window` of kt (mean over capsules)",
+    "theta_inf": "inclination theta / pi averaged over the last `window` of kt after t = 0 (mean over capsules)",
+    "theta2_inf": "theta_2 / pi (the phase of the trace's l = 2 harmonic, the small-deformation theory's theta), "
+                  "window mean (mean over capsules)",
     "D_spread": "max - min of D_xy over that window (capsule mean): how steady the point is",
     "Sxy": "particle stress Sigma_xy / Sigma^S_xy, window mean (output.stresslet)",
     "N1": "first normal-stress difference / Sigma^S_xy, window mean (output.stresslet)",
@@ -82,7 +84,8 @@ OUTPUTS = {
 }
 NEEDS = {"Sxy": "output.stresslet", "N1": "output.stresslet", "N2": "output.stresslet",
          "T_prime": "output.tank_treading"}
-DIAG = {"D_inf": "D_xy", "theta_inf": "theta", "Sxy": "Sxy", "N1": "N1", "N2": "N2", "T_prime": "T_prime"}
+DIAG = {"D_inf": "D_xy", "theta_inf": "theta", "theta2_inf": "theta_2", "Sxy": "Sxy", "N1": "N1", "N2": "N2",
+        "T_prime": "T_prime"}
 DEFAULT_OUTPUTS = ("D_inf", "theta_inf", "status", "wall", "steps")
 TOP_KEYS = ("description", "base", "combine", "outputs", "window", "precision", "axes", "plot")
 FINAL = ("completed", "stopped")
@@ -429,7 +432,10 @@ def summarise(path: Path, outputs=DEFAULT_OUTPUTS, window: float = 1.0) -> dict:
                     continue
                 v = np.asarray(d[k][:n], float)
                 v = v.reshape(len(t), -1).mean(axis=1)  # D_xy, theta, T': the mean over capsules
-                row[o] = float(np.mean(v[sel]) / (np.pi if o == "theta_inf" else 1.0))
+                if o in ("theta_inf", "theta2_inf"):  # not t = 0: a sphere's trace is a circle, its theta noise
+                    row[o] = float(np.mean(v[sel & (t > 0)] if (sel & (t > 0)).any() else v[sel]) / np.pi)
+                else:
+                    row[o] = float(np.mean(v[sel]))
             elif o == "D_spread":  # the largest of the capsules' own spreads (out-of-phase swings count)
                 v = np.asarray(d["D_xy"][:n], float).reshape(len(t), -1) if len(t) else np.zeros((0, 1))
                 row[o] = float(np.ptp(v[sel], axis=0).max()) if len(t) else float("nan")
@@ -596,7 +602,7 @@ def write_tables(sw: Sweep, rows: list, out: Path):
     (out / "summary.json").write_text(json.dumps(recs, indent=1, default=_plain) + "\n")
 
 
-LABELS = {"D_inf": r"$D_\infty$", "theta_inf": r"$\theta_\infty / \pi$", "Sxy": r"$\Sigma_{xy} / \Sigma^S_{xy}$",
+LABELS = {"D_inf": r"$D_\infty$", "theta_inf": r"$\theta_\infty / \pi$", "theta2_inf": r"$\theta_{2,\infty} / \pi$", "Sxy": r"$\Sigma_{xy} / \Sigma^S_{xy}$",
           "N1": r"$N_1 / \Sigma^S_{xy}$", "N2": r"$N_2 / \Sigma^S_{xy}$", "T_prime": "k T'", "wall": "wall time (s)",
           "D_spread": r"spread of $D_{xy}$ over the window"}
 
