@@ -162,14 +162,15 @@ def test_small_G_follows_linear_theory_within_2_percent():
 
 
 def test_stable_step_against_the_latlong_grid_at_equal_nodes():
-    """The explicit limit set by the smallest spacing: 642 geodesic nodes (s = 3) allow 3.83 times the
-    step of 614 latlong nodes (36x18), and 7.62 times at 2562 against 2522 (72x36)."""
+    """The explicit limit set by the smallest spacing: 642 geodesic nodes (s = 3) allow 4.12 times the
+    step of 614 latlong nodes (36x18), and 8.20 times at 2562 against 2522 (72x36) (3.83 and 7.62 with the
+    latlong c_rho = 0.40 before it was measured on the finer grids)."""
     ratios = []
     for s, (N, M) in ((3, (36, 18)), (4, (72, 36))):
         geo = stepper.scene_dt_limit(geo_model(s).scene)
         ll = stepper.explicit_dt_limit(N, M, 0.05)
         ratios.append(geo / ll)
-    np.testing.assert_allclose(ratios, [3.83, 7.62], rtol=0.01)
+    np.testing.assert_allclose(ratios, [4.12, 8.20], rtol=0.01)
 
 
 @pytest.mark.parametrize("factor, ok", [(1.0, True), (2.0, False)])

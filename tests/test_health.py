@@ -89,8 +89,9 @@ def test_lost_resolution_fires():
 
 @pytest.mark.parametrize("factor, ok", [(0.8, True), (1.0, True), (1.5, False)])
 def test_explicit_limit_estimate(tmp_path, factor, ok):
-    """Fixed RK2 steps at factor x the estimated limit (16x8, G = 0.0025): stable below, folds above;
-    a stopped run keeps its frames and says why in the file."""
+    """Fixed RK2 steps at factor x the estimated limit (16x8, G = 0.0025): stable below, a grid-scale mode
+    above, stopped by a fold or the sawtooth check (a fold with c_rho = 0.40; with 0.43 the step is 7 % shorter
+    and the sawtooth check stops it first); a stopped run keeps its frames and says why in the file."""
     lim = stepper.explicit_dt_limit(16, 8, 0.0025, "energy", "rk2")
     m = make_model(**{"capsule.grid": [16, 8], "membrane.G": 0.0025, "time.integrator": "rk2", "time.check_dt": False,
                       "time.dt": factor * lim, "time.t_end": 150 * factor * lim, "output.every": 5})
@@ -99,7 +100,7 @@ def test_explicit_limit_estimate(tmp_path, factor, ok):
     assert r.ok == ok, r.reason
     run = output.read_run(p)
     if not ok:
-        assert run.status == "stopped" and "folded" in run.attrs["reason"]
+        assert run.status == "stopped" and ("folded" in run.attrs["reason"] or "sawtooth" in run.attrs["reason"])
         assert len(run.t) >= 1 and np.isfinite(run.frame("x")).all()
 
 

@@ -320,7 +320,7 @@ def test_a_fixed_step_above_the_explicit_estimate_is_refused(capsys):
     128x64 folded within 8 steps without warning; now it is refused before any work, naming the estimate
     (time.check_dt = false runs it anyway)."""
     fixed = ["--set", "time.dt=0.01", "--set", "time.integrator=rk2", "--set", "capsule.grid=[128, 64]"]
-    err = refused(["check", *fixed], capsys, "time.dt = 0.01", "explicit stability estimate", "0.000602", "check_dt")
+    err = refused(["check", *fixed], capsys, "time.dt = 0.01", "explicit stability estimate", "0.00056", "check_dt")
     assert "128x64" in err
     assert cli.main(["check", *fixed, "--set", "time.check_dt=false"]) == 0
 

@@ -220,6 +220,13 @@ def test_lambda_stability_reads_the_force_sheet(tmp_path):
     rows = {float(r["lam"]): r for r in csv.DictReader(open(tmp_path / "lambda_stability.csv"))}
     np.testing.assert_allclose(float(rows[3.0]["ratio"]), 0.5, rtol=0.1)
     assert float(rows[3.0]["estimate_factor"]) <= float(rows[3.0]["allowed_factor"])
+    # --radius arpack (matrix-free, for the fine grids) finds the same radii, lambda = 3 through GMRES too
+    lambda_stability.main(["--meshes", "geodesic:1", "--bendings", "0", "--lams", "3", "--radius", "arpack",
+                           "--out", str(tmp_path / "arpack")])
+    free = {float(r["lam"]): r for r in csv.DictReader(open(tmp_path / "arpack" / "lambda_stability.csv"))}
+    for lam in (1.0, 3.0):
+        np.testing.assert_allclose(float(free[lam]["rho"]), float(rows[lam]["rho"]), rtol=1e-6)
+        assert 0 < int(free[lam]["products"]) < 6 * int(free[lam]["nodes"])
 
 
 def test_a_kept_run_file_with_an_older_trace_is_named(tmp_path, capsys):

@@ -84,3 +84,95 @@ def test_the_spectrum_refuses_capsules_of_different_G(capsys):
     two = ["stability", "pair", "--set", "capsule.0.grid=[8, 4]", "--set", "capsule.1.grid=[8, 4]"]
     assert cli.main([*two, "--set", "capsule.1.membrane.G=0.2"]) == 2
     assert "different membrane.G (0.05, 0.2)" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("keys", [{"capsule.grid": [16, 8], "membrane.law": "neo-hookean"},
+                                  {"capsule.mesh": "geodesic", "capsule.subdivisions": 2, "membrane.bending": 0.01,
+                                   "numerics.bending_step": "explicit"}], ids=["latlong-16x8", "geodesic-2-bending"])
+def test_the_matrix_free_radius_is_the_dense_spectrum_s(keys):
+    """stability.spectral_radius (ARPACK on Jacobian-vector products) against the largest |sigma G| of the
+    formed Jacobian's eigenvalues (measured: equal within 6e-11 in 75-104 products; 16x8 114 nodes, s = 2
+    with bending 162 nodes)."""
+    m = make_model(**{"membrane.G": 0.5, **keys})
+    ev = stability.spectrum(m).eigenvalues
+    r = stability.spectral_radius(m, k=3)
+    np.testing.assert_allclose(r.rho_G, np.abs(ev).max(), rtol=1e-8)
+    # each one found is an eigenvalue (a degenerate one, as on the icosahedral mesh, may come once)
+    near = [np.abs(ev - w).min() for w in r.eigenvalues]
+    np.testing.assert_allclose(near, 0.0, atol=1e-7 * r.rho_G)
+    assert r.max_real < 0 and 0 < r.matvecs < 6 * m.n_nodes  # fewer evaluations than forming J
+
+
+def test_the_stability_command_gives_the_radius_and_the_step_it_allows(capsys):
+    """`warpcapsule stability --radius`: the spectral radius (matrix-free) and the explicit limit it sets, r / rho,
+    beside the dt = "auto" estimate; checked against the dense spectrum of the same scene (16x8, G = 0.05)."""
+    import re
+
+    from warpcapsule import cli, stepper
+
+    keys = ["--set", "capsule.grid=[16, 8]", "--set", "membrane.law=neo-hookean"]
+    assert cli.main(["stability", "--radius", *keys]) == 0
+    out = capsys.readouterr().out
+    rho = float(re.search(r"spectral radius ([0-9.e+-]+) E h", out).group(1))
+    frac = float(re.search(r"estimate [0-9.e+-]+ is ([0-9.]+) of it", out).group(1))
+    m = make_model(**{"capsule.grid": [16, 8], "membrane.law": "neo-hookean"})
+    G = m.scene.membrane.G
+    dense = np.abs(stability.spectrum(m).eigenvalues).max()
+    np.testing.assert_allclose(rho, dense, rtol=1e-4)  # printed to 5 digits
+    r = stepper.REAL_AXIS_LIMIT[m.scene.time.integrator]
+    np.testing.assert_allclose(frac, stepper.scene_dt_limit(m.scene) * dense / G / r, rtol=2e-3)
+    assert frac <= 1.0  # the estimate stays within the rest state's limit here
+
+
+def _rest_margin(keys, tol=1e-6):
+    """The dt = "auto" estimate over the rest state's explicit limit r / rho (rho: stability.spectral_radius)."""
+    from warpcapsule import stepper
+
+    m = make_model(**{"membrane.law": "neo-hookean", "membrane.G": 0.1, "time.integrator": "rk2", "time.dt": 1e-3,
+                      "time.check_dt": False, **keys})
+    rho = stability.spectral_radius(m, k=3, tol=tol).rho_G / 0.1
+    return stepper.scene_dt_limit(m.scene) * rho / stepper.REAL_AXIS_LIMIT["rk2"]
+
+
+FINE = {"latlong-64x32": {"capsule.grid": [64, 32]}, "geodesic-4": {"capsule.mesh": "geodesic", "capsule.subdivisions": 4}}
+
+
+@pytest.mark.parametrize("keys", [{"capsule.grid": [16, 8]}, {"capsule.grid": [32, 16]}, {"capsule.grid": [48, 24]},
+                                  {"capsule.mesh": "geodesic", "capsule.subdivisions": 3}],
+                         ids=["latlong-16x8", "latlong-32x16", "latlong-48x24", "geodesic-3"])
+def test_the_step_estimate_stays_within_the_rest_state_s_limit(keys):
+    """stepper.scene_dt_limit against the rest state's RK2 limit 2 / rho, measured matrix-free (neo-Hookean
+    G = 0.1). Measured c = rho G h_min on latlong: 0.367, 0.407, 0.419, 0.417, 0.374, 0.312 on 16x8, 32x16,
+    48x24, 64x32, 96x48, 128x64; with c_rho = 0.40 the estimate was 1.017 and 1.047 times the limit on
+    32x16 and 48x24, and a relaxation on 48x24 at fixed dt = the estimate grew a grid-scale mode and folded at
+    kt 3.36, where 0.95 times it ran to kt 8.5 (docs/method.md, time stepping). Geodesic s = 1-5: the estimate
+    is 0.61-0.75 of the limit."""
+    assert _rest_margin(keys) <= 1.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("keys", list(FINE.values()), ids=list(FINE))
+def test_the_step_estimate_stays_within_the_rest_state_s_limit_on_finer_grids(keys):
+    assert _rest_margin(keys, tol=1e-3) <= 1.0
+
+
+@pytest.mark.parametrize("grid", [[24, 12], [32, 16]])
+def test_the_seed_scheme_s_step_estimate_stays_within_its_rest_limit(grid):
+    """The seed's scheme (its own law): measured c = rho G h_min 0.180, 0.190 on 24x12, 32x16 (0.190 on 48x24,
+    0.184 on 64x32); its c_rho, 0.18 before, now 0.20."""
+    assert _rest_margin({"capsule.grid": grid, "membrane.forces": "seed", "membrane.law": "seed"}, tol=1e-4) <= 1.0
+
+
+@pytest.mark.slow
+def test_a_relaxation_at_the_estimated_step_stays_smooth(tmp_path):
+    """48x24, neo-Hookean G = 0.1, shear to kt 0.5 then rest, fixed RK2 dt = the estimate, to kt 8.5: with
+    c_rho = 0.40 (dt 0.008543) a grid-scale mode grew from the rest state and folded an element at kt 3.36;
+    0.9 and 0.95 times that step ran through, as the rest state's limit (0.955 times it) says."""
+    from warpcapsule import simulation, stepper
+
+    keys = {"capsule.grid": [48, 24], "membrane.law": "neo-hookean", "membrane.G": 0.1, "time.integrator": "rk2",
+            "time.dt": 1e-3, "flow.schedule": [[0.0, 1.0], [0.5, 0.0]], "output.interval": 0.5}
+    dt = stepper.scene_dt_limit(make_model(**keys).scene)
+    m = make_model(**{**keys, "time.dt": dt, "time.t_end": 8.5})
+    r = simulation.Simulation(m, path=tmp_path / "r.h5").run()
+    assert r.status == "completed", r.reason

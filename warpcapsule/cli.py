@@ -224,6 +224,25 @@ def cmd_stability(args) -> int:
 
     scene, path = load_scene(args)
     model = mdl.Model.from_scene(scene, device=args.device, precision="fp64")
+    if args.radius:  # matrix-free: the few fastest modes, and the explicit step they allow against dt = "auto"'s
+        from . import stepper
+
+        r = st.spectral_radius(model)
+        G = st.the_G(model)
+        rho = r.rho_G / G
+        integ = scene.time.integrator
+        limit, est = stepper.REAL_AXIS_LIMIT[integ] / rho, stepper.scene_dt_limit(scene)
+        print(f"{path}: {3 * model.n_nodes} modes; the {len(r.eigenvalues)} of largest |sigma G| "
+              f"({r.matvecs} Jacobian-vector products):")
+        print("  " + ", ".join(f"{w.real:.5g}" + (f"{w.imag:+.3g}j" if abs(w.imag) > 1e-8 * abs(w) else "")
+                               for w in r.eigenvalues))
+        print(f"spectral radius {r.rho_G:.5g} E h/(mu a), {rho:.5g} k at G = {G:g}: the rest state's {integ} limit "
+              f"k dt = {limit:.4g}; the dt = \"auto\" estimate {est:.4g} is {est / limit:.3f} of it"
+              + ("" if est <= limit else " (above: the estimate admits a step the rest state cannot take)"))
+        return 0 if r.max_real <= 0 else 4
+    if 3 * model.n_nodes > 6000:
+        log.warning(f"stability: {3 * model.n_nodes} modes: the dense spectrum forms J from {6 * model.n_nodes} "
+                    "velocity evaluations and takes every eigenvalue; --radius finds the fastest ones matrix-free")
     sp = st.spectrum(model)
     print(f"{path}: {3 * model.n_nodes} modes, {sp.n_rigid} neutral (rigid motions)")
     print(f"largest Re(sigma G) of the rest: {sp.max_real:.4e}  ({sp.n_unstable} with Re > 0)")
@@ -399,6 +418,8 @@ def main(argv=None) -> int:
 
     q = sub.add_parser("stability", help="linear stability about the unstressed shape")
     scene_args(q)
+    q.add_argument("--radius", action="store_true", help="only the modes of largest |sigma| (matrix-free, ARPACK: fine "
+                   "grids) and the explicit step they allow against the dt = \"auto\" estimate")
     q.set_defaults(func=cmd_stability)
 
     q = sub.add_parser("report", help="figures and a markdown summary of a run")

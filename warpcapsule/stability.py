@@ -49,6 +49,66 @@ def linearised_velocity(model, x: np.ndarray | None = None, eps: float = 1e-6) -
     return fd_jacobian(f, x0, eps)
 
 
+def the_G(model) -> float:
+    """The capsules' one membrane.G: sigma G is in units of E h / (mu a) of one G (the capsules' own G would
+    scale their modes differently), so different ones are refused, naming them."""
+    Gs = sorted({m.G for m in model.scene.membranes()})
+    if len(Gs) > 1:
+        from .errors import SceneError
+
+        raise SceneError(f"stability: the capsules have different membrane.G ({', '.join(f'{g:g}' for g in Gs)}); "
+                         "the spectrum in units of E h / (mu a) needs one G: give every capsule the same")
+    return Gs[0]
+
+
+@dataclass
+class Radius:
+    rho_G: float  # the largest |sigma G| found (E h / (mu a)): the spectral radius that limits an explicit step
+    eigenvalues: np.ndarray  # the k of largest magnitude, sigma G, by |.| descending
+    matvecs: int  # Jacobian-vector products (two velocity evaluations each)
+    max_real: float  # the largest Re(sigma G) among them (> 0 would be a growing grid-scale mode)
+
+
+def spectral_radius(model, x: np.ndarray | None = None, k: int = 6, tol: float = 1e-6, eps: float = 1e-6,
+                    ncv: int | None = None, seed: int = 0) -> Radius:
+    """The eigenvalues of largest magnitude of the velocity linearised at x (default: the unstressed shape),
+    flow off, without forming J: ARPACK (scipy.sparse.linalg.eigs) on the Jacobian-vector product J v =
+    (U(x + e v) - U(x - e v)) / (2 e), e = eps / max|v| (the central differences of linearised_velocity,
+    along v instead of one coordinate). Two velocity evaluations per product, so it reaches the grids the
+    dense Jacobian (6n evaluations, an n^3 eigen-solve) cannot: tests/test_stability.py checks it against
+    spectrum()'s largest |sigma G|. sigma G needs one G over the capsules (as spectrum())."""
+    from scipy.sparse.linalg import LinearOperator, eigs
+
+    G = the_G(model)
+    vel = model.velocity()
+    xa = model.vectors(model.X)
+    u = model.zeros(model.types.vec3, model.n_nodes)
+    x0 = (model.X.copy() if x is None else np.asarray(x, dtype=np.float64)).copy()
+    count = [0]
+
+    def U(xp):
+        xa.assign(xp)
+        vel(xa, u, model.flow.zero)
+        return u.numpy().astype(np.float64).ravel()
+
+    def jv(v):
+        v = np.asarray(v, dtype=np.float64).ravel()
+        scale = np.abs(v).max()
+        if scale == 0:
+            return np.zeros_like(v)
+        d = (eps / scale) * v.reshape(x0.shape)
+        count[0] += 1
+        return (U(x0 + d) - U(x0 - d)) * (scale / (2 * eps)) * G
+
+    n = x0.size
+    op = LinearOperator((n, n), matvec=jv, dtype=np.float64)
+    v0 = np.random.default_rng(seed).standard_normal(n)
+    w = eigs(op, k=k, which="LM", tol=tol, v0=v0, ncv=ncv or min(n - 1, max(2 * k + 1, 40)),
+             return_eigenvectors=False)
+    w = w[np.argsort(-np.abs(w))]
+    return Radius(rho_G=float(np.abs(w).max()), eigenvalues=w, matvecs=count[0], max_real=float(w.real.max()))
+
+
 @dataclass
 class Spectrum:
     eigenvalues: np.ndarray  # sigma * G, sorted by real part, descending
@@ -68,13 +128,7 @@ def spectrum(model, tol: float = 1e-6, eps: float = 1e-6) -> Spectrum:
     are -1 / Re(sigma G) of the slowest distinct decay rates (radial high-l modes of a membrane
     without bending stiffness decay slowly, so these are not the l = 2 times; see
     scripts/stability_table.py for those)."""
-    Gs = sorted({m.G for m in model.scene.membranes()})
-    if len(Gs) > 1:  # sigma G needs one G: the capsules' own G would scale their modes differently
-        from .errors import SceneError
-
-        raise SceneError(f"stability: the capsules have different membrane.G ({', '.join(f'{g:g}' for g in Gs)}); "
-                         "the spectrum in units of E h / (mu a) needs one G: give every capsule the same")
-    G = Gs[0]
+    G = the_G(model)
     J = linearised_velocity(model, eps=eps) * G
     ev = np.linalg.eigvals(J)
     scale = np.abs(ev).max()

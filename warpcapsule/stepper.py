@@ -135,7 +135,9 @@ REAL_AXIS_LIMIT = {"euler": 2.0, "rk2": 2.0, "rk3": 2.5127, "rk4": 2.7853, "rk23
 # of each membrane-force scheme (components/forces.py),
 # measured with `warpcapsule stability` on 8x4, 16x8, 24x12 (0.27, 0.37, 0.39 for the energy forces;
 # 0.14, 0.16, 0.18 for the seed's; geodesic s = 1, 2, 3: 0.37, 0.42, 0.44 with h_min its shortest
-# edge); the grid-scale elastic modes set it: force ~ Eh per unit
+# edge) and, matrix-free (`warpcapsule stability --radius`), on the grids up to latlong 128x64 and geodesic
+# s = 5, where it peaks at 0.420 (56x28), 0.190 (32x16, 48x24) and rises to 0.452 (s = 5): the constants
+# are set above those peaks (tests/test_stability.py); the grid-scale elastic modes set it: force ~ Eh per unit
 # displacement, mobility ~ 1 / (mu h), so rho ~ Eh / (mu h_min).
 
 

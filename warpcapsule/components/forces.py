@@ -175,7 +175,10 @@ class SeedForces(_Sources):
     name = "seed"
     near_field = "seed"
     volume_constraint = False  # numerics.volume_correction = "auto": the paper has none
-    c_rho = {"latlong": 0.18}  # spectral radius constant of the explicit step limit per mesh (stepper.dt_limit)
+    # spectral radius constant of the explicit step limit per mesh (stepper.dt_limit): measured max |sigma G| h_min
+    # at rest (seed's law) 0.136, 0.161, 0.180, 0.190, 0.190, 0.184 on 8x4, 16x8, 24x12, 32x16, 48x24, 64x32
+    # (0.18, from the three coarsest, was 1.054 times the limit on 32x16 and 48x24)
+    c_rho = {"latlong": 0.20}
 
     @staticmethod
     def check_scene(capsules, sections):
@@ -248,8 +251,12 @@ class EnergyForces(_Sources):
     name = "energy"
     near_field = "self"
     volume_constraint = True
-    # measured max |sigma G| h_min: latlong 0.27, 0.37, 0.39 (8x4, 16x8, 24x12); geodesic 0.37, 0.42, 0.44 (s = 1, 2, 3)
-    c_rho = {"latlong": 0.40, "geodesic": 0.60}
+    # measured max |sigma G| h_min at rest (neo-Hookean; stability.spectral_radius, scripts/lambda_stability.py
+    # --radius arpack): latlong 0.27, 0.367, 0.393, 0.407, 0.415, 0.419, 0.420, 0.417, 0.374, 0.312 (8x4, 16x8,
+    # 24x12, 32x16, 40x20, 48x24, 56x28, 64x32, 96x48, 128x64: largest at 56x28, so 0.43; 0.40, from the three
+    # coarsest, let a fixed step on 48x24 grow a grid-scale mode); geodesic 0.369, 0.422, 0.437, 0.444, 0.452
+    # (s = 1-5: rising 0.008 a level, so 0.60 covers every s a GPU runs)
+    c_rho = {"latlong": 0.43, "geodesic": 0.60}
 
     @staticmethod
     def check_scene(capsules, sections):
