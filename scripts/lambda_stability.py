@@ -23,6 +23,7 @@ two evaluations each, some 40-150 products), which reaches the fine grids (geode
 128 x 64) on a CPU; its max Re sigma is over those few only. With no bending and lambda = 1 the margin
 column is the measured c_rho over the one the estimate uses (components/forces.py c_rho): its trend with
 refinement says whether the estimate stays safe on grids finer than those it was measured on.
+--sheared T linearises at the shape after kt = T of shear instead (is the rest state the stiffest?).
 """
 
 from __future__ import annotations
@@ -47,13 +48,26 @@ def scene_of(ms: str, beta: float, lam: float, G: float):
                                    **mesh_keys(ms)})
 
 
+def sheared_shape(scene, t_end: float) -> np.ndarray:
+    """The node positions after kt = t_end of the scene's shear (dt = "auto"), for a linearisation there."""
+    from warpcapsule import simulation
+
+    run = scene.replace(**{"time.integrator": "rk23", "time.dt": "auto", "time.t_end": t_end, "output.frames": False})
+    s = simulation.Simulation(mdl.Model.from_scene(run))
+    r = s.run()
+    if r.status != "completed":
+        raise SystemExit(f"lambda_stability --sheared {t_end:g}: the shear run {r.status} at kt {r.t:.3g}: {r.reason}")
+    return s.state.x.numpy().astype(np.float64)
+
+
 def estimates(rows: list, G: float):
     """The estimate columns of each row from today's stepper.scene_dt_limit (the spectra are not recomputed)."""
     for r in rows:
         r["estimate"] = stepper.scene_dt_limit(scene_of(r["mesh"], r["bending"], r["lam"], G))
         r["margin"] = r["estimate"] * r["rho"] / stepper.REAL_AXIS_LIMIT["rk2"]
     for r in rows:
-        one = next((q for q in rows if q["mesh"] == r["mesh"] and q["bending"] == r["bending"] and q["lam"] == 1.0), None)
+        one = next((q for q in rows if q["mesh"] == r["mesh"] and q["bending"] == r["bending"] and q["lam"] == 1.0
+                    and q.get("sheared", 0.0) == r.get("sheared", 0.0)), None)
         if one is None:
             raise SystemExit(f"lambda_stability: no lambda = 1 row for {r['mesh']}, beta = {r['bending']:g} (each set needs one)")
         r["ratio"] = r["rho"] / one["rho"]
@@ -72,6 +86,8 @@ def main(argv=None):
                     help="dense: every eigenvalue of the formed Jacobian; arpack: the largest few, matrix-free")
     ap.add_argument("--tol", type=float, default=1e-6, help="--radius arpack: ARPACK's relative tolerance (the fine "
                     "grids' fastest modes cluster: geodesic s = 4 took 1661 products at 1e-6)")
+    ap.add_argument("--sheared", type=float, default=0.0, help="linearise at the shape after this kt of shear (a run "
+                    "with dt = auto first; the flow's own Jacobian, of size k, left out) instead of at rest")
     ap.add_argument("--reread", default=None,
                     help="CSV,... of earlier runs: their spectra with the estimate columns recomputed (no new spectra)")
     ap.add_argument("--out", default="lambda_stability")
@@ -90,32 +106,35 @@ def main(argv=None):
                 rows.append(dict(mesh=r["mesh"], bending=float(r["bending"]), lam=float(r["lam"]), rho=float(r["rho"]),
                                  max_real=float(r["max_real"]), wall_s=float(r["wall_s"]), G=a.G,
                                  nodes=int(r.get("nodes") or 0), products=int(r.get("products") or 0),
-                                 radius=r.get("radius") or "dense"))
+                                 radius=r.get("radius") or "dense", sheared=float(r.get("sheared") or 0.0)))
     else:
         for ms in a.meshes.split(","):
             for beta in (float(v) for v in a.bendings.split(",")):
                 for lam in lams:
                     t0 = time.perf_counter()
                     m = mdl.Model.from_scene(scene_of(ms, beta, lam, a.G))
+                    x = sheared_shape(m.scene, a.sheared) if a.sheared > 0 else None
                     if a.radius == "arpack":
-                        r = stability.spectral_radius(m, tol=a.tol)
+                        r = stability.spectral_radius(m, x=x, tol=a.tol)
                         rho, max_real, products = r.rho_G / a.G, r.max_real / a.G, r.matvecs
                     else:
-                        ev = np.linalg.eigvals(stability.linearised_velocity(m))
+                        ev = np.linalg.eigvals(stability.linearised_velocity(m, x=x))
                         rho, max_real, products = float(np.abs(ev).max()), float(ev.real.max()), 0
                     rows.append(dict(mesh=ms, bending=beta, lam=lam, rho=rho, max_real=max_real, nodes=m.n_nodes,
-                                     products=products, wall_s=time.perf_counter() - t0, G=a.G, radius=a.radius))
+                                     products=products, wall_s=time.perf_counter() - t0, G=a.G, radius=a.radius,
+                                     sheared=a.sheared))
                     print(rows[-1], flush=True)
                     write_csv(out / "lambda_stability.csv", rows)  # after each: a long run keeps what it measured
     estimates(rows, a.G)
     write_csv(out / "lambda_stability.csv", rows)
-    lines = [f"# Spectral radius against lambda (neo-Hookean G = {a.G:g}, rest sphere, flow off)", "",
-             "| mesh | nodes | beta | lambda | rho (k) | rho / rho_1 | 2 / (1 + lambda) | c | max Re sigma | estimate factor | "
-             "measured rho_1 / rho | estimate / (r / rho) | radius (products) | s |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines = [f"# Spectral radius against lambda (neo-Hookean G = {a.G:g}, flow off; at rest or a sheared shape)", "",
+             "| mesh | nodes | shape | beta | lambda | rho (k) | rho / rho_1 | 2 / (1 + lambda) | c | max Re sigma | "
+             "estimate factor | measured rho_1 / rho | estimate / (r / rho) | radius (products) | s |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:
         how = f"arpack ({r['products']})" if r["radius"] == "arpack" else "dense"
-        lines.append(f"| {r['mesh']} | {r['nodes'] or ''} | {r['bending']:g} | {r['lam']:g} | {r['rho']:.4g} | "
+        shape = f"kt {r['sheared']:g} of shear" if r.get("sheared") else "rest"
+        lines.append(f"| {r['mesh']} | {r['nodes'] or ''} | {shape} | {r['bending']:g} | {r['lam']:g} | {r['rho']:.4g} | "
                      f"{r['ratio']:.4f} | {2 / (1 + r['lam']):.4f} | {r['c']:.3f} | {r['max_real']:.1e} | "
                      f"{r['estimate_factor']:.3f} | {r['allowed_factor']:.3f} | {r['margin']:.3f} | {how} | "
                      f"{r['wall_s']:.0f} |")

@@ -227,6 +227,12 @@ def test_lambda_stability_reads_the_force_sheet(tmp_path):
     for lam in (1.0, 3.0):
         np.testing.assert_allclose(float(free[lam]["rho"]), float(rows[lam]["rho"]), rtol=1e-6)
         assert 0 < int(free[lam]["products"]) < 6 * int(free[lam]["nodes"])
+    # --sheared: linearised at the shape after kt 0.5 of shear, a different (deformed) operator
+    lambda_stability.main(["--meshes", "geodesic:1", "--bendings", "0", "--lams", "1", "--radius", "arpack",
+                           "--sheared", "0.5", "--out", str(tmp_path / "sheared")])
+    sh = next(csv.DictReader(open(tmp_path / "sheared" / "lambda_stability.csv")))
+    assert float(sh["sheared"]) == 0.5 and abs(float(sh["rho"]) / float(free[1.0]["rho"]) - 1.0) > 1e-3
+    assert "kt 0.5 of shear" in (tmp_path / "sheared" / "lambda_stability.md").read_text()
 
 
 def test_a_kept_run_file_with_an_older_trace_is_named(tmp_path, capsys):
