@@ -19,7 +19,7 @@ numerics.bending_step = "explicit" (the bending modes in the spectrum). Writes O
 
 --radius dense (the default) forms the Jacobian (6n velocity evaluations) and takes all its eigenvalues;
 --radius arpack finds the few of largest magnitude from Jacobian-vector products (stability.spectral_radius,
-two evaluations each, some 40-150 products), which reaches the fine grids (geodesic s = 4, 5; latlong
+two evaluations each, some 40-200 products; 1661 on geodesic s = 4 at --tol 1e-6), which reaches the fine grids (geodesic s = 4, 5; latlong
 128 x 64) on a CPU; its max Re sigma is over those few only. With no bending and lambda = 1 the margin
 column is the measured c_rho over the one the estimate uses (components/forces.py c_rho): its trend with
 refinement says whether the estimate stays safe on grids finer than those it was measured on.

@@ -220,3 +220,11 @@ def test_a_file_without_a_later_diagnostic_resumes_with_its_rows_aligned(tmp_pat
     assert th.shape == ref.shape == (len(a["diagnostics/t"]), 1)
     assert np.isnan(th[:n]).all() and np.array_equal(th[n:], ref[n:])
     assert_same(a, b)
+    # the report's late means and a sweep's theta2_inf leave the NaN rows out (the window reaches before kt 1)
+    from warpcapsule import report, sweep
+
+    report.write_report(p, tmp_path / "rep")
+    row = next(ln for ln in (tmp_path / "rep" / "summary.md").read_text().splitlines() if ln.startswith("| theta_2"))
+    assert "nan" not in row, row
+    got = sweep.summarise(p, ["theta2_inf"], 2.0)["theta2_inf"]
+    np.testing.assert_allclose(got, np.mean(ref[n:]) / np.pi, rtol=1e-12)

@@ -96,10 +96,10 @@ def test_the_matrix_free_radius_is_the_dense_spectrum_s(keys):
     m = make_model(**{"membrane.G": 0.5, **keys})
     ev = stability.spectrum(m).eigenvalues
     r = stability.spectral_radius(m, k=3)
-    np.testing.assert_allclose(r.rho_G, np.abs(ev).max(), rtol=1e-8)
+    np.testing.assert_allclose(r.rho_G, np.abs(ev).max(), rtol=1e-6)  # ARPACK's tol (measured 6e-11)
     # each one found is an eigenvalue (a degenerate one, as on the icosahedral mesh, may come once)
     near = [np.abs(ev - w).min() for w in r.eigenvalues]
-    np.testing.assert_allclose(near, 0.0, atol=1e-7 * r.rho_G)
+    np.testing.assert_allclose(near, 0.0, atol=1e-6 * r.rho_G)
     assert r.max_real < 0 and 0 < r.matvecs < 6 * m.n_nodes  # fewer evaluations than forming J
 
 
@@ -122,6 +122,10 @@ def test_the_stability_command_gives_the_radius_and_the_step_it_allows(capsys):
     r = stepper.REAL_AXIS_LIMIT[m.scene.time.integrator]
     np.testing.assert_allclose(frac, stepper.scene_dt_limit(m.scene) * dense / G / r, rtol=2e-3)
     assert frac <= 1.0  # the estimate stays within the rest state's limit here
+    # bending with the stabilized step: rho has the bending modes, which the estimate leaves out; it says so
+    assert cli.main(["stability", "--radius", "--set", "capsule.grid=[8, 4]", "--set", "membrane.bending=0.05"]) == 0
+    out = capsys.readouterr().out
+    assert "stabilized" in out and "above: the estimate admits" not in out
 
 
 def _rest_margin(keys, tol=1e-6):
@@ -134,19 +138,20 @@ def _rest_margin(keys, tol=1e-6):
     return stepper.scene_dt_limit(m.scene) * rho / stepper.REAL_AXIS_LIMIT["rk2"]
 
 
-FINE = {"latlong-64x32": {"capsule.grid": [64, 32]}, "geodesic-4": {"capsule.mesh": "geodesic", "capsule.subdivisions": 4}}
+FINE = {"latlong-48x24": {"capsule.grid": [48, 24]}, "latlong-64x32": {"capsule.grid": [64, 32]},
+        "geodesic-4": {"capsule.mesh": "geodesic", "capsule.subdivisions": 4}}
 
 
-@pytest.mark.parametrize("keys", [{"capsule.grid": [16, 8]}, {"capsule.grid": [32, 16]}, {"capsule.grid": [48, 24]},
+@pytest.mark.parametrize("keys", [{"capsule.grid": [16, 8]}, {"capsule.grid": [32, 16]},
                                   {"capsule.mesh": "geodesic", "capsule.subdivisions": 3}],
-                         ids=["latlong-16x8", "latlong-32x16", "latlong-48x24", "geodesic-3"])
+                         ids=["latlong-16x8", "latlong-32x16", "geodesic-3"])
 def test_the_step_estimate_stays_within_the_rest_state_s_limit(keys):
     """stepper.scene_dt_limit against the rest state's RK2 limit 2 / rho, measured matrix-free (neo-Hookean
     G = 0.1). Measured c = rho G h_min on latlong: 0.367, 0.407, 0.419, 0.417, 0.374, 0.312 on 16x8, 32x16,
     48x24, 64x32, 96x48, 128x64; with c_rho = 0.40 the estimate was 1.017 and 1.047 times the limit on
     32x16 and 48x24, and a relaxation on 48x24 at fixed dt = the estimate grew a grid-scale mode and folded at
     kt 3.36, where 0.95 times it ran to kt 8.5 (docs/method.md, time stepping). Geodesic s = 1-5: the estimate
-    is 0.61-0.75 of the limit."""
+    is 0.61-0.75 of the limit. 32x16 fails with the former constant; 48x24, 64x32 and s = 4 are slow."""
     assert _rest_margin(keys) <= 1.0
 
 

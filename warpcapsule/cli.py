@@ -236,10 +236,15 @@ def cmd_stability(args) -> int:
               f"({r.matvecs} Jacobian-vector products):")
         print("  " + ", ".join(f"{w.real:.5g}" + (f"{w.imag:+.3g}j" if abs(w.imag) > 1e-8 * abs(w) else "")
                                for w in r.eigenvalues))
+        stabilized = scene.numerics.bending_step == "stabilized" and any(m.bending > 0 for m in scene.membranes())
         print(f"spectral radius {r.rho_G:.5g} E h/(mu a), {rho:.5g} k at G = {G:g}: the rest state's {integ} limit "
               f"k dt = {limit:.4g}; the dt = \"auto\" estimate {est:.4g} is {est / limit:.3f} of it"
-              + ("" if est <= limit else " (above: the estimate admits a step the rest state cannot take)"))
-        return 0 if r.max_real <= 0 else 4
+              + (" (rho has the bending modes, which numerics.bending_step = \"stabilized\" takes out of the "
+                 "explicit step and the estimate leaves out: compare with bending_step = \"explicit\")" if stabilized
+                 else "" if est <= limit else " (above: the estimate admits a step the rest state cannot take)"))
+        print("growing modes (Re sigma > 0, as the seed's scheme has) are slow ones, not among these: the dense "
+              "spectrum (without --radius) counts them")
+        return 0
     if 3 * model.n_nodes > 6000:
         log.warning(f"stability: {3 * model.n_nodes} modes: the dense spectrum forms J from {6 * model.n_nodes} "
                     "velocity evaluations and takes every eigenvalue; --radius finds the fastest ones matrix-free")

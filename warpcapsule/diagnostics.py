@@ -135,8 +135,8 @@ def _l2_angle(dense) -> float:
     r = np.hypot(xs - cx, ys - cy)
     dphi = (np.roll(phi, -1) - np.roll(phi, 1) + np.pi) % (2 * np.pi) - np.pi  # central, on the closed curve
     c2 = np.sign(A) * np.sum(r * np.exp(-2j * phi) * dphi)  # either orientation of the trace
-    th = -0.5 * float(np.angle(c2))
-    return th - np.pi if th > np.pi / 2 else th
+    th = -0.5 * float(np.angle(c2))  # in [-pi/2, pi/2): -pi/2 only for angle(c2) = pi, which is pi/2
+    return th + np.pi if th <= -np.pi / 2 else th
 
 
 def volume_area(x: np.ndarray, tris: np.ndarray, weight: np.ndarray, tri_start: np.ndarray):

@@ -30,9 +30,12 @@ def mesh_label(c) -> str:
     return MESHES.get(c.mesh).label(c)
 
 
-def late(t, y, window=1.0):
-    sel = t >= t[-1] - window
-    return float(np.mean(y[sel])), float(np.max(y[sel]) - np.min(y[sel]))
+def late(t, y, window=1.0, after_start=False):
+    """Mean and spread of y over the last `window` of t; after_start: without t = 0 (theta: a sphere's trace
+    is a circle); NaN rows (a dataset that a resumed older file lacked before the resume) left out."""
+    sel = (t >= t[-1] - window) & ((t > 0) if after_start and (t > 0).any() else True)
+    y = y[sel][np.isfinite(y[sel])]
+    return (float(np.mean(y)), float(np.max(y) - np.min(y))) if y.size else (float("nan"), float("nan"))
 
 
 def block_mean(t, y, t_from: float, n_blocks: int = 5):
@@ -157,7 +160,7 @@ def write_report(path, out=None, frames=None, field: str | None = None, movie: s
               "T_max", "thickness_min", "stresslet_AB", "sawtooth"):
         if k in run.diagnostics and len(t):
             y = col(run.diagnostics[k]) / (np.pi if k.startswith("theta") else 1.0)
-            m, s = late(t, y)
+            m, s = late(t, y, after_start=k.startswith("theta"))
             name = f"{k} / pi" if k.startswith("theta") else k
             lines.append(f"| {name} | {y[-1]:.5g} | {m:.5g} | {s:.2g} |")
     if nc > 1 and len(t):  # the table above is capsule 0's: every capsule's final values

@@ -163,7 +163,8 @@ def dt_limit(h_min: float, G: float, forces: str = "energy", integrator: str = "
     The grid-scale modes see the sum of the area and shear moduli, Ks + Gs = alpha2 + 2 alpha3
     (4 Eh / 3 for the seed's and the neo-Hookean law; (2 Eh / 3)(1 + C/B) for Skalak's), so rho is
     scaled by (Ks + Gs) / (4 Eh / 3). Checked with fixed steps (tests/test_health.py,
-    scripts/stability_report.py): runs at 1.0 times the estimate are stable, at 1.2-1.5 times they fold.
+    scripts/stability_report.py): runs at 1.0 times the estimate are stable, at 1.2-1.5 times they fold
+    (measured with the latlong c_rho = 0.40; 0.43 since, so those factors are now 1.3-1.6).
     With bending (beta = membrane.bending) rho is the larger of the in-plane rate and the bending modes'
     c_b kappa / h_min^3: the two stiff families are different modes (tangential and normal), and the
     measured spectral radius of both together is the larger one within 2 % (latlong 16x8 at beta = 0.01

@@ -69,7 +69,7 @@ OUTPUTS = {
     "D_inf": "Taylor deformation D_xy averaged over the last `window` of kt (mean over capsules)",
     "theta_inf": "inclination theta / pi averaged over the last `window` of kt after t = 0 (mean over capsules)",
     "theta2_inf": "theta_2 / pi (the phase of the trace's l = 2 harmonic, the small-deformation theory's theta), "
-                  "window mean (mean over capsules)",
+                  "window mean after t = 0 (mean over capsules)",
     "D_spread": "max - min of D_xy over that window (capsule mean): how steady the point is",
     "Sxy": "particle stress Sigma_xy / Sigma^S_xy, window mean (output.stresslet)",
     "N1": "first normal-stress difference / Sigma^S_xy, window mean (output.stresslet)",
@@ -433,7 +433,9 @@ def summarise(path: Path, outputs=DEFAULT_OUTPUTS, window: float = 1.0) -> dict:
                 v = np.asarray(d[k][:n], float)
                 v = v.reshape(len(t), -1).mean(axis=1)  # D_xy, theta, T': the mean over capsules
                 if o in ("theta_inf", "theta2_inf"):  # not t = 0: a sphere's trace is a circle, its theta noise
-                    row[o] = float(np.mean(v[sel & (t > 0)] if (sel & (t > 0)).any() else v[sel]) / np.pi)
+                    w = v[sel & (t > 0)] if (sel & (t > 0)).any() else v[sel]
+                    w = w[np.isfinite(w)]  # theta_2 of a resumed older file: NaN before the resume
+                    row[o] = float(np.mean(w) / np.pi) if w.size else float("nan")
                 else:
                     row[o] = float(np.mean(v[sel]))
             elif o == "D_spread":  # the largest of the capsules' own spreads (out-of-phase swings count)
