@@ -78,8 +78,10 @@ def output_value(name: str, s) -> float:
     if name == "D_inf":
         return float(s.series("D_xy")[t >= t[-1] - 1.0].mean())
     if name in ("theta_inf", "theta2_inf"):  # not the frame at t = 0: a sphere's trace is a circle, its theta noise
-        sel = (t >= t[-1] - 1.0) & ((t > 0) if len(t) > 1 else True)
-        return float((s.series("theta" if name == "theta_inf" else "theta_2")[sel] / math.pi).mean())
+        from .diagnostics import late_window
+
+        th = late_window(t, s.series("theta" if name == "theta_inf" else "theta_2"), 1.0, after_start=True)
+        return float((th / math.pi).mean())
     if name == "volume":
         return float(np.abs(s.series("volume") - 1.0).max())
     if name == "Sxy":

@@ -139,6 +139,18 @@ def _l2_angle(dense) -> float:
     return th + np.pi if th <= -np.pi / 2 else th
 
 
+def late_window(t: np.ndarray, y: np.ndarray, window: float, after_start: bool = False) -> np.ndarray:
+    """The finite values of the series y (one per frame time t) over the last `window` of t. after_start: without
+    t = 0 where later frames are in the window (theta: a sphere's trace is a circle, its inclination noise).
+    NaN rows, a dataset that a resumed file from an older version lacked before the resume, are left out."""
+    t, y = np.asarray(t), np.asarray(y, dtype=float)
+    sel = t >= t[-1] - window
+    if after_start and (sel & (t > 0)).any():
+        sel &= t > 0
+    y = y[sel]
+    return y[np.isfinite(y)]
+
+
 def volume_area(x: np.ndarray, tris: np.ndarray, weight: np.ndarray, tri_start: np.ndarray):
     """Per-capsule enclosed volume and area of the triangulation (quads split both ways, weight 1/2)."""
     a, b, c = x[tris[:, 0]], x[tris[:, 1]], x[tris[:, 2]]

@@ -20,6 +20,7 @@ import numpy as np
 
 from . import theory
 from .analysis import marker_period
+from .diagnostics import late_window
 from .errors import SceneError
 from .output import read_run
 
@@ -31,10 +32,8 @@ def mesh_label(c) -> str:
 
 
 def late(t, y, window=1.0, after_start=False):
-    """Mean and spread of y over the last `window` of t; after_start: without t = 0 (theta: a sphere's trace
-    is a circle); NaN rows (a dataset that a resumed older file lacked before the resume) left out."""
-    sel = (t >= t[-1] - window) & ((t > 0) if after_start and (t > 0).any() else True)
-    y = y[sel][np.isfinite(y[sel])]
+    """Mean and spread of y over the last `window` of t (diagnostics.late_window)."""
+    y = late_window(t, y, window, after_start)
     return (float(np.mean(y)), float(np.max(y) - np.min(y))) if y.size else (float("nan"), float("nan"))
 
 

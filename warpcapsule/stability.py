@@ -34,19 +34,24 @@ def fd_jacobian(f, x0: np.ndarray, eps: float = 1e-6) -> np.ndarray:
     return J
 
 
-def linearised_velocity(model, x: np.ndarray | None = None, eps: float = 1e-6) -> np.ndarray:
-    """J_ij = d u_i / d x_j (3n x 3n) at positions x (default: the unstressed shape), flow off."""
+def velocity_function(model):
+    """U(x): the flattened node velocities (3n,) at positions x (n, 3), flow off; the device arrays allocated once."""
     vel = model.velocity()
     xa = model.vectors(model.X)
     u = model.zeros(model.types.vec3, model.n_nodes)
 
-    def f(xp):
+    def U(xp):
         xa.assign(xp)
         vel(xa, u, model.flow.zero)
         return u.numpy().astype(np.float64).ravel()
 
+    return U
+
+
+def linearised_velocity(model, x: np.ndarray | None = None, eps: float = 1e-6) -> np.ndarray:
+    """J_ij = d u_i / d x_j (3n x 3n) at positions x (default: the unstressed shape), flow off."""
     x0 = model.X.copy() if x is None else np.asarray(x, dtype=np.float64).copy()
-    return fd_jacobian(f, x0, eps)
+    return fd_jacobian(velocity_function(model), x0, eps)
 
 
 def the_G(model) -> float:
@@ -80,16 +85,9 @@ def spectral_radius(model, x: np.ndarray | None = None, k: int = 6, tol: float =
     from scipy.sparse.linalg import LinearOperator, eigs
 
     G = the_G(model)
-    vel = model.velocity()
-    xa = model.vectors(model.X)
-    u = model.zeros(model.types.vec3, model.n_nodes)
-    x0 = (model.X.copy() if x is None else np.asarray(x, dtype=np.float64)).copy()
+    U = velocity_function(model)
+    x0 = model.X.copy() if x is None else np.asarray(x, dtype=np.float64).copy()
     count = [0]
-
-    def U(xp):
-        xa.assign(xp)
-        vel(xa, u, model.flow.zero)
-        return u.numpy().astype(np.float64).ravel()
 
     def jv(v):
         v = np.asarray(v, dtype=np.float64).ravel()

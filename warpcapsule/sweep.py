@@ -432,9 +432,10 @@ def summarise(path: Path, outputs=DEFAULT_OUTPUTS, window: float = 1.0) -> dict:
                     continue
                 v = np.asarray(d[k][:n], float)
                 v = v.reshape(len(t), -1).mean(axis=1)  # D_xy, theta, T': the mean over capsules
-                if o in ("theta_inf", "theta2_inf"):  # not t = 0: a sphere's trace is a circle, its theta noise
-                    w = v[sel & (t > 0)] if (sel & (t > 0)).any() else v[sel]
-                    w = w[np.isfinite(w)]  # theta_2 of a resumed older file: NaN before the resume
+                if o in ("theta_inf", "theta2_inf"):  # not t = 0 (a circle); NaN rows of a resumed older file out
+                    from .diagnostics import late_window
+
+                    w = late_window(t, v, window, after_start=True)
                     row[o] = float(np.mean(w) / np.pi) if w.size else float("nan")
                 else:
                     row[o] = float(np.mean(v[sel]))
