@@ -235,6 +235,34 @@ def test_lambda_stability_reads_the_force_sheet(tmp_path):
     assert "kt 0.5 of shear" in (tmp_path / "sheared" / "lambda_stability.md").read_text()
 
 
+def test_sheared_stiffness_measures_the_transient(tmp_path):
+    """scripts/sheared_stiffness.py on geodesic s = 1 at G = 2: the rows at kt 0.25 and 0.5 carry a radius that
+    grows along the transient (the compressed shape is stiffer), today's margin is the rest form's divided by
+    the sheared term's factor, --reread reproduces the estimate columns, and --compare-auto runs both caps."""
+    import csv
+
+    import sheared_stiffness as ss
+
+    ss.main(["--meshes", "geodesic:1", "--G", "2", "--kt", "0.25,0.5", "--out", str(tmp_path)])
+    rows = list(csv.DictReader(open(tmp_path / "sheared_stiffness.csv")))
+    assert [float(r["kt"]) for r in rows] == [0.25, 0.5]
+    rho = [float(r["rho"]) for r in rows]
+    assert rho[1] > rho[0] > float(rows[0]["c_el"]) / (2.0 * float(rows[0]["h_rest"]))  # above the rest state's
+    for r in rows:
+        np.testing.assert_allclose(float(r["margin"]), float(r["estimate"]) * float(r["rho"]) / 2.0, rtol=1e-12)
+        assert float(r["margin"]) < float(r["margin_rest_form"])
+        assert (tmp_path / f"x_geodesic1_G2_kt{float(r['kt']):g}.npy").exists()
+    assert "| energy | geodesic:1 | 2 | 0.25, 0.5 |" in (tmp_path / "sheared_stiffness.md").read_text()
+    ss.main(["--reread", str(tmp_path / "sheared_stiffness.csv"), "--out", str(tmp_path / "re")])
+    again = list(csv.DictReader(open(tmp_path / "re" / "sheared_stiffness.csv")))
+    for a, b in zip(rows, again):
+        np.testing.assert_allclose(float(b["margin"]), float(a["margin"]), rtol=1e-12)
+    ss.main(["--compare-auto", "geodesic:1@2", "--kt", "0.5", "--out", str(tmp_path / "auto")])
+    auto = list(csv.DictReader(open(tmp_path / "auto" / "auto_steps.csv")))
+    assert [r["estimate"] for r in auto] == ["without the term", "with it"]
+    assert float(auto[1]["cap"]) < float(auto[0]["cap"]) and all(r["status"] == "completed" for r in auto)
+
+
 def test_a_kept_run_file_with_an_older_trace_is_named(tmp_path, capsys):
     """scripts/fine_grids.py keeps run files; one written with another geodesic trace resampling (or none
     recorded) is named in a warning, since a table rebuilt from it mixes D_xy definitions."""

@@ -181,3 +181,47 @@ def test_a_relaxation_at_the_estimated_step_stays_smooth(tmp_path):
     m = make_model(**{**keys, "time.dt": dt, "time.t_end": 8.5})
     r = simulation.Simulation(m, path=tmp_path / "r.h5").run()
     assert r.status == "completed", r.reason
+
+
+def _sheared_margins(keys, G, kt, tol=1e-4):
+    """The RK2 estimate (today's, and the rest form c_rho / (G h_min) alone) over the explicit limit 2 / rho of the
+    shape after kt of shear (neo-Hookean, dt = "auto"), rho measured matrix-free there, flow off."""
+    from warpcapsule import simulation, stepper
+    from warpcapsule.components import FORCES
+
+    base = {"membrane.law": "neo-hookean", "membrane.G": G, **keys}
+    s = simulation.Simulation(make_model(**{**base, "time.t_end": kt, "output.frames": False}))
+    r = s.run()
+    assert r.status == "completed", r.reason
+    m = make_model(**{**base, "time.integrator": "rk2", "time.dt": 1e-3, "time.check_dt": False})
+    rho = stability.spectral_radius(m, x=s.state.x.numpy(), k=3, tol=tol).rho_G / G
+    est = stepper.scene_dt_limit(m.scene)
+    mesh, f = m.scene.capsules[0].mesh, FORCES.get("energy")
+    rest_form = est * max(f.c_rho[mesh] / G, f.c_rest[mesh] / G + f.c_shear[mesh]) / (f.c_rho[mesh] / G)
+    return est * rho / 2.0, rest_form * rho / 2.0
+
+
+SHEARED = {"geodesic-2-G2-kt1.5": ({"capsule.mesh": "geodesic", "capsule.subdivisions": 2}, 2.0, 1.5),
+           "geodesic-3-G1-kt1": ({"capsule.mesh": "geodesic", "capsule.subdivisions": 3}, 1.0, 1.0),
+           "latlong-16x8-G5-kt2": ({"capsule.grid": [16, 8]}, 5.0, 2.0)}
+SHEARED_FINE = {"geodesic-4-G1-kt1": ({"capsule.mesh": "geodesic", "capsule.subdivisions": 4}, 1.0, 1.0),
+                "latlong-32x16-G5-kt3": ({"capsule.grid": [32, 16]}, 5.0, 3.0)}
+
+
+@pytest.mark.parametrize("keys, G, kt", list(SHEARED.values()), ids=list(SHEARED))
+def test_the_step_estimate_stays_within_the_sheared_shapes_limit(keys, G, kt):
+    """Early in the shear transient at G >= 0.5 the shape is stiffer than the rest state (compressed elements,
+    the neo-Hookean law stiffening under areal compression): the rest form c_rho / (G h_min) was measured at
+    1.508, 1.376 and 1.247 times these shapes' RK2 limits (docs/stability/sheared_radius/transient/sheared_stiffness.md;
+    up to 2.85 on geodesic s = 3 at G = 5). The estimate's term c_shear / h_min keeps it below them (0.580,
+    0.818, 0.583 measured); the rest form's margin above 1.1 shows each case tests the term."""
+    today, rest_form = _sheared_margins(keys, G, kt)
+    assert today <= 1.0 and rest_form > 1.1, (today, rest_form)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("keys, G, kt", list(SHEARED_FINE.values()), ids=list(SHEARED_FINE))
+def test_the_step_estimate_stays_within_the_sheared_shapes_limit_on_finer_grids(keys, G, kt):
+    """Measured: rest form 1.477, 1.951; today 0.878, 0.912 (geodesic s = 4 at G = 1, latlong 32x16 at G = 5)."""
+    today, rest_form = _sheared_margins(keys, G, kt, tol=1e-3)
+    assert today <= 1.0 and rest_form > 1.1, (today, rest_form)

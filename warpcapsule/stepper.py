@@ -139,6 +139,12 @@ REAL_AXIS_LIMIT = {"euler": 2.0, "rk2": 2.0, "rk3": 2.5127, "rk4": 2.7853, "rk23
 # s = 5, where it peaks at 0.420 (56x28), 0.190 (32x16, 48x24) and rises to 0.452 (s = 5): the constants
 # are set above those peaks (tests/test_stability.py); the grid-scale elastic modes set it: force ~ Eh per unit
 # displacement, mobility ~ 1 / (mu h), so rho ~ Eh / (mu h_min).
+# Sheared shapes: early in the transient at G >= 0.5 the shape is stiffer than the rest state (elements
+# compressed to 0.7 of their rest size, the law stiffening under areal compression), up to 3.1 times on
+# geodesic s = 4 at G = 5 (scripts/sheared_stiffness.py, docs/stability/sheared_radius/transient/sheared_stiffness.md),
+# so rho h_min = max(c_rho s / G, c_rest s / G + c_shear): c_rest the measured peak at rest (c_rho less its
+# headroom), c_shear the excess, of order mu k a / (mu h_min) whatever G. Below G ~ 0.1-0.25 (where the
+# sheared shapes are less stiff than the rest state) the first term holds, so stiff runs keep their step.
 
 
 def min_spacing(N: int, M: int, aspect: float = 1.0) -> float:
@@ -169,6 +175,9 @@ def dt_limit(h_min: float, G: float, forces: str = "energy", integrator: str = "
     c_b kappa / h_min^3: the two stiff families are different modes (tangential and normal), and the
     measured spectral radius of both together is the larger one within 2 % (latlong 16x8 at beta = 0.01
     and 0.1; geodesic s = 2 at 0.01). So the step falls as h^3 on fine grids.
+    The in-plane rate covers the sheared shapes too (c_shear above): without that term the estimate was
+    up to 1.48 times the RK2 limit of the shape at kt 1 on geodesic s = 4 at G = 1 (1.98 at G = 2, 1.95 on
+    latlong 32x16 at G = 5 at kt 3); with it 0.88, 0.76, 0.91 (tests/test_stability.py).
     """
     from . import laws
 
@@ -176,7 +185,9 @@ def dt_limit(h_min: float, G: float, forces: str = "energy", integrator: str = "
     stiffness = (a2 + 2.0 * a3) * G / (4.0 / 3.0)
     from .components import FORCES
 
-    rho = FORCES.get(forces).c_rho[mesh] * stiffness / (G * h_min)
+    scheme = FORCES.get(forces)
+    # at rest c_rho (with its headroom over the measured peak c_rest); sheared shapes add c_shear / h_min
+    rho = max(scheme.c_rho[mesh] * stiffness / G, scheme.c_rest[mesh] * stiffness / G + scheme.c_shear[mesh]) / h_min
     if bending > 0:  # the bending modes: rho_b = c_b kappa / (mu h_min^3), kappa = beta / G (components/bending.py)
         from .components.bending import Bending
 
