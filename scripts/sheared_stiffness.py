@@ -52,23 +52,22 @@ def shortest_edge(x: np.ndarray, tris: np.ndarray) -> float:
     return float(min(e))
 
 
-def scene_for(ms: str, G: float, law: str, forces: str, t_end: float):
-    return sc.default().replace(**{"membrane.law": law, "membrane.forces": forces, "membrane.G": G,
+def scene_for(ms: str, G: float, law: str, forces: str, t_end: float, C: float = 1.0):
+    return sc.default().replace(**{"membrane.law": law, "membrane.forces": forces, "membrane.G": G, "membrane.C": C,
                                    "time.integrator": "rk23", "time.dt": "auto", "time.t_end": t_end,
                                    "output.frames": False, **mesh_keys(ms)})
 
 
 def estimates(rows: list):
-    """Each row's RK2 estimate from today's stepper.dt_limit, and the rest form's (c_rho alone, without the
-    sheared shapes' term), with their margins estimate rho / 2 (> 1: the estimate is above that shape's limit)."""
+    """Each row's RK2 estimate from today's stepper.dt_limit, and the rest form's (sheared = False: c_rho alone,
+    without the sheared shapes' term), with their margins estimate rho / 2 (> 1: the estimate is above that
+    shape's limit)."""
     for r in rows:
-        scene = scene_for(r["mesh"], r["G"], r["law"], r["forces"], 1.0)
-        c = scene.capsules[0]
+        C = float(r.get("C", 1.0))
+        c = scene_for(r["mesh"], r["G"], r["law"], r["forces"], 1.0, C).capsules[0]
         h = MESHES.get(c.mesh).min_spacing(c)
-        scheme = FORCES.get(r["forces"])
-        est = stepper.dt_limit(h, r["G"], r["forces"], "rk2", r["law"], 1.0, c.mesh)
-        est_rest = est * max(scheme.c_rho[c.mesh] / r["G"], scheme.c_rest[c.mesh] / r["G"] + scheme.c_shear[c.mesh]) / (
-            scheme.c_rho[c.mesh] / r["G"])  # stiffness 1 (the seed's and the neo-Hookean law)
+        est, est_rest = (stepper.dt_limit(h, r["G"], r["forces"], "rk2", r["law"], C, c.mesh, sheared=sh)
+                         for sh in (True, False))
         r.update(estimate=est, margin=est * r["rho"] / 2.0, estimate_rest_form=est_rest,
                  margin_rest_form=est_rest * r["rho"] / 2.0)
 
@@ -91,28 +90,28 @@ def summary(rows: list, path: Path):
     path.write_text("\n".join(lines) + "\n")
 
 
-def compare_auto(specs: str, t_end: float, law: str, forces: str, out: Path):
+def compare_auto(specs: str, t_end: float, law: str, forces: str, out: Path, C: float = 1.0):
     """dt = "auto" runs (the default scene's time section) with the estimate's sheared term and without it
-    (c_shear zeroed): steps, rejections, final D_xy. specs: MESH@G,... (e.g. geodesic:3@1,latlong:24x12@0.2)."""
+    (c_shear zeroed): the estimate's cap 0.9 estimate (limit_cap), the step's cap min(time.dt_max, limit_cap),
+    steps, rejections, final D_xy.
+    specs: MESH@G,... (e.g. geodesic:3@1,latlong:24x12@0.2). Written per row to OUT/auto_steps.csv."""
+    from unittest import mock
+
     scheme = FORCES.get(forces)
     rows = []
     for spec in specs.split(","):
         ms, G = spec.split("@")
-        scene = scene_for(ms, float(G), law, forces, t_end)
-        keep = dict(scheme.c_shear)
+        scene = scene_for(ms, float(G), law, forces, t_end, C)
         for name, zero in (("without the term", True), ("with it", False)):
-            scheme.c_shear = {k: 0.0 for k in keep} if zero else keep
-            try:
-                cap = 0.9 * stepper.scene_dt_limit(scene)
+            with mock.patch.dict(scheme.c_shear, {k: 0.0 for k in scheme.c_shear} if zero else {}):
+                limit = 0.9 * stepper.scene_dt_limit(scene)
+                cap = min(float(scene.time.dt_max), limit)
                 s = sim.Simulation(mdl.Model.from_scene(scene))
                 r = s.run()
-            finally:
-                scheme.c_shear = keep
-            rows.append(dict(mesh=ms, G=float(G), estimate=name, cap=cap, dt_max=float(scene.time.dt_max),
-                             status=r.status, kt=r.t, steps=s.state.step, rejections=s.state.rejections,
-                             D_xy=float(s.last_frame["D_xy"][0])))
+            rows.append(dict(mesh=ms, G=float(G), estimate=name, limit_cap=limit, cap=cap, status=r.status, kt=r.t,
+                             steps=s.state.step, rejections=s.state.rejections, D_xy=float(s.last_frame["D_xy"][0])))
             print(rows[-1], flush=True)
-    write_csv(out / "auto_steps.csv", rows)
+            write_csv(out / "auto_steps.csv", rows)
 
 
 def main(argv=None):
@@ -121,6 +120,7 @@ def main(argv=None):
     ap.add_argument("--G", default="1")
     ap.add_argument("--kt", default="0.25,0.5,1,2")
     ap.add_argument("--law", default="neo-hookean")
+    ap.add_argument("--C", type=float, default=1.0, help="membrane.C (Skalak's area-dilation ratio)")
     ap.add_argument("--forces", default="energy", help='membrane.forces ("seed": with --law seed, latlong meshes)')
     ap.add_argument("--tol", type=float, default=1e-4, help="ARPACK's relative tolerance")
     ap.add_argument("--reread", default=None, help="CSV,...: earlier rows with the estimate columns recomputed")
@@ -131,24 +131,33 @@ def main(argv=None):
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     if a.compare_auto:
-        compare_auto(a.compare_auto, max(float(v) for v in a.kt.split(",")), a.law, a.forces, out)
+        compare_auto(a.compare_auto, max(float(v) for v in a.kt.split(",")), a.law, a.forces, out, a.C)
         return
     if a.reread:
         rows = []
         for f in a.reread.split(","):
             for r in csv.DictReader(open(f)):
-                rows.append({k: (v if k in ("mesh", "law", "forces") else float(v)) for k, v in r.items()})
+                rows.append({k: (v if k in ("mesh", "law", "forces") else float(v) if v != "" else float("nan"))
+                             for k, v in r.items() if k != "extra"})  # extra: rho_h_G - c_el, an early column
+                C = rows[-1].get("C", float("nan"))
+                rows[-1]["C"] = a.C if C != C else C  # rows before the column (or empty there): --C
                 rows[-1].setdefault("law", a.law)
                 rows[-1].setdefault("forces", a.forces)
-        estimates(rows)
-        write_csv(out / "sheared_stiffness.csv", rows)
-        summary(rows, out / "sheared_stiffness.md")
+        seen, kept = set(), []
+        for r in rows:  # a point measured again (a later run to a longer kt) once, the first
+            key = (r["mesh"], r["law"], r["forces"], r.get("C", 1.0), r["G"], r["kt"])
+            if key not in seen:
+                seen.add(key)
+                kept.append(r)
+        estimates(kept)
+        write_csv(out / "sheared_stiffness.csv", kept)
+        summary(kept, out / "sheared_stiffness.md")
         return
     kts = sorted(float(v) for v in a.kt.split(","))
     rows = []
     for ms in a.meshes.split(","):
         for G in (float(v) for v in a.G.split(",")):
-            scene = scene_for(ms, G, a.law, a.forces, kts[-1])
+            scene = scene_for(ms, G, a.law, a.forces, kts[-1], a.C)
             model = mdl.Model.from_scene(scene)
             s = sim.Simulation(model)
             h_rest = MESHES.get(scene.capsules[0].mesh).min_spacing(scene.capsules[0])
@@ -171,7 +180,8 @@ def main(argv=None):
                     T1 = T2 = S = np.full(1, np.nan)
                 rad = stability.spectral_radius(model, x=x, tol=a.tol)
                 rho = rad.rho_G / G
-                rows.append(dict(mesh=ms, law=a.law, forces=a.forces, G=G, kt=kt, rho=rho, max_real=rad.max_real / G,
+                rows.append(dict(mesh=ms, law=a.law, forces=a.forces, C=a.C, G=G, kt=kt, rho=rho,
+                                 max_real=rad.max_real / G,
                                  products=rad.matvecs, h_rest=float(h_rest), h_now=shortest_edge(x, tris),
                                  T_max=float(T1.max()), T_min=float(T2.min()),
                                  T_mean=float((S * (T1 + T2)).sum() / (2 * S.sum())),

@@ -245,3 +245,26 @@ def test_adaptive_steps_recover_from_a_stage_that_blows_up_at_a_large_step(monke
     r = s.run()
     assert r.ok, r.reason
     assert s.state.rejections > 0 and len(s.dt_history) == r.steps and max(s.dt_history) <= h_bad
+
+
+def test_a_collapsed_adaptive_step_names_the_most_compressed_element():
+    """Where the adaptive step collapses (latlong 48x24, neo-Hookean G = 5 at kt 2.93: a pole-ring triangle at
+    stretches 3.0 and 0.0023), the stop says which element and that no step resolves it: here a node of the
+    ring next to a pole is pushed 0.9 of the way to its neighbour on the next ring (same meridian), which
+    squeezes the refined triangles between them to 0.095 of their height (measured). The seed's scheme (no
+    energy triangles) keeps the plain reason."""
+    m = make_model(**{"capsule.grid": [16, 8], "membrane.law": "neo-hookean", "membrane.G": 5.0})
+    s = simulation.Simulation(m)
+    x = m.X.copy()
+    ring = m.mesh.rings[0]
+    a, b = ring[0, 0], ring[1, 0]  # first and second ring around the pole, one meridian
+    x[a] = x[b] + 0.1 * (x[a] - x[b])
+    s.state.x.assign(x)
+    stop = s._collapse(1e-10)
+    assert stop.condition == "dt" and "the most compressed element has principal stretches" in stop.reason
+    l2 = float(stop.reason.split(" and ")[1].split()[0])
+    assert 0.05 < l2 < 0.15 and "no time step resolves it" in stop.advice, stop
+    assert "degrees from the vorticity axis" in stop.reason
+    seed = simulation.Simulation(make_model(**{"capsule.grid": [16, 8], "membrane.forces": "seed"}))
+    plain = seed._collapse(1e-10)
+    assert plain.reason == "the adaptive time step collapsed to 1e-10" and "finer time resolution" in plain.advice

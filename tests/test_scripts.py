@@ -260,7 +260,16 @@ def test_sheared_stiffness_measures_the_transient(tmp_path):
     ss.main(["--compare-auto", "geodesic:1@2", "--kt", "0.5", "--out", str(tmp_path / "auto")])
     auto = list(csv.DictReader(open(tmp_path / "auto" / "auto_steps.csv")))
     assert [r["estimate"] for r in auto] == ["without the term", "with it"]
-    assert float(auto[1]["cap"]) < float(auto[0]["cap"]) and all(r["status"] == "completed" for r in auto)
+    assert float(auto[1]["limit_cap"]) < float(auto[0]["limit_cap"]) and all(r["status"] == "completed" for r in auto)
+    assert auto[0]["cap"] == auto[1]["cap"] == "0.05" and auto[0]["steps"] == auto[1]["steps"]  # dt_max binds
+    # a CSV with the early 'extra' column, empty on some rows (rows of two script versions merged), rereads
+    with open(tmp_path / "mixed.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["extra", *rows[0]])
+        w.writeheader()
+        w.writerows([{**rows[0], "extra": "0.5"}, {**rows[1], "extra": ""}])
+    ss.main(["--reread", str(tmp_path / "mixed.csv"), "--out", str(tmp_path / "mixed")])
+    mixed = list(csv.DictReader(open(tmp_path / "mixed" / "sheared_stiffness.csv")))
+    assert "extra" not in mixed[0] and len(mixed) == len(rows)
 
 
 def test_a_kept_run_file_with_an_older_trace_is_named(tmp_path, capsys):

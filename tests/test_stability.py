@@ -183,11 +183,25 @@ def test_a_relaxation_at_the_estimated_step_stays_smooth(tmp_path):
     assert r.status == "completed", r.reason
 
 
-def _sheared_margins(keys, G, kt, tol=1e-4):
-    """The RK2 estimate (today's, and the rest form c_rho / (G h_min) alone) over the explicit limit 2 / rho of the
-    shape after kt of shear (neo-Hookean, dt = "auto"), rho measured matrix-free there, flow off."""
-    from warpcapsule import simulation, stepper
+def test_every_force_scheme_has_its_step_constants():
+    """stepper.dt_limit reads c_rho, c_rest and c_shear per mesh family of each scheme: every family a scheme
+    runs has all three, and c_rest (the measured peak at rest) is at most c_rho (the rest form with headroom),
+    so the sheared form never lowers the rest estimate's rate."""
     from warpcapsule.components import FORCES
+
+    for name in FORCES.names():
+        f = FORCES.get(name)
+        assert set(f.c_rho) == set(f.c_rest) == set(f.c_shear), name
+        for mesh in f.c_rho:
+            assert 0 < f.c_rest[mesh] <= f.c_rho[mesh] and f.c_shear[mesh] >= 0, (name, mesh)
+
+
+def _sheared_margins(keys, G, kt, tol=1e-4):
+    """The RK2 estimate (today's, and the rest form c_rho / (G h_min) alone: dt_limit(sheared=False)) over the
+    explicit limit 2 / rho of the shape after kt of shear (neo-Hookean unless keys say, dt = "auto"), rho
+    measured matrix-free there, flow off (ARPACK's relative tolerance tol: the margins to about that)."""
+    from warpcapsule import simulation, stepper
+    from warpcapsule.mesh import MESHES
 
     base = {"membrane.law": "neo-hookean", "membrane.G": G, **keys}
     s = simulation.Simulation(make_model(**{**base, "time.t_end": kt, "output.frames": False}))
@@ -195,15 +209,18 @@ def _sheared_margins(keys, G, kt, tol=1e-4):
     assert r.status == "completed", r.reason
     m = make_model(**{**base, "time.integrator": "rk2", "time.dt": 1e-3, "time.check_dt": False})
     rho = stability.spectral_radius(m, x=s.state.x.numpy(), k=3, tol=tol).rho_G / G
-    est = stepper.scene_dt_limit(m.scene)
-    mesh, f = m.scene.capsules[0].mesh, FORCES.get("energy")
-    rest_form = est * max(f.c_rho[mesh] / G, f.c_rest[mesh] / G + f.c_shear[mesh]) / (f.c_rho[mesh] / G)
-    return est * rho / 2.0, rest_form * rho / 2.0
+    c, mb = m.scene.capsules[0], m.scene.membrane_of(0)
+    h = MESHES.get(c.mesh).min_spacing(c)
+    est, rest = (stepper.dt_limit(h, G, mb.forces, "rk2", mb.law, mb.C, c.mesh, sheared=sh) for sh in (True, False))
+    assert est == stepper.scene_dt_limit(m.scene)
+    return est * rho / 2.0, rest * rho / 2.0
 
 
 SHEARED = {"geodesic-2-G2-kt1.5": ({"capsule.mesh": "geodesic", "capsule.subdivisions": 2}, 2.0, 1.5),
            "geodesic-3-G1-kt1": ({"capsule.mesh": "geodesic", "capsule.subdivisions": 3}, 1.0, 1.0),
-           "latlong-16x8-G5-kt2": ({"capsule.grid": [16, 8]}, 5.0, 2.0)}
+           "latlong-24x12-G5-kt3": ({"capsule.grid": [24, 12]}, 5.0, 3.0),
+           "skalak-C1-geodesic-2-G1-kt3": ({"capsule.mesh": "geodesic", "capsule.subdivisions": 2,
+                                            "membrane.law": "skalak", "membrane.C": 1.0}, 1.0, 3.0)}
 SHEARED_FINE = {"geodesic-4-G1-kt1": ({"capsule.mesh": "geodesic", "capsule.subdivisions": 4}, 1.0, 1.0),
                 "latlong-32x16-G5-kt3": ({"capsule.grid": [32, 16]}, 5.0, 3.0)}
 
@@ -212,9 +229,12 @@ SHEARED_FINE = {"geodesic-4-G1-kt1": ({"capsule.mesh": "geodesic", "capsule.subd
 def test_the_step_estimate_stays_within_the_sheared_shapes_limit(keys, G, kt):
     """Early in the shear transient at G >= 0.5 the shape is stiffer than the rest state (compressed elements,
     the neo-Hookean law stiffening under areal compression): the rest form c_rho / (G h_min) was measured at
-    1.508, 1.376 and 1.247 times these shapes' RK2 limits (docs/stability/sheared_radius/transient/sheared_stiffness.md;
-    up to 2.85 on geodesic s = 3 at G = 5). The estimate's term c_shear / h_min keeps it below them (0.580,
-    0.818, 0.583 measured); the rest form's margin above 1.1 shows each case tests the term."""
+    1.508, 1.376 and 1.706 times these shapes' RK2 limits (docs/stability/sheared_radius/transient/sheared_stiffness.md;
+    up to 3.14 on geodesic s = 4 at G = 5), and for Skalak's law (C = 1), which hardens under stretch, 2.385
+    at kt 3 (transient/skalak-C1/; up to 5.9). The estimate's term c_shear / h_min keeps it below them
+    (0.580, 0.818, 0.797, 0.749 measured); the rest form's margin above 1.1 shows each case tests the term,
+    and each needs most of its c_shear (latlong 24x12 at G = 5, kt 3: >= 0.063 of 0.10; geodesic s = 3 at
+    G = 1: >= 0.37 of 0.55; Skalak on s = 2: >= 0.97 of 1.45, above the neo-Hookean 0.55)."""
     today, rest_form = _sheared_margins(keys, G, kt)
     assert today <= 1.0 and rest_form > 1.1, (today, rest_form)
 

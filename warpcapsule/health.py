@@ -183,8 +183,8 @@ class Compression:
     the membrane's area whose smaller principal tension is negative (below -1e-6 of the law's modulus,
     so that round-off at rest does not count; compressed_area). A membrane
     without bending stiffness has no resistance to compression: where it is compressed it buckles at
-    the shortest wavelength the grid allows, so a stop for folding, lost resolution or a sawtooth that
-    follows compression is physical (wrinkling, Lac et al. 2004), not a numerical failure."""
+    the shortest wavelength the grid allows, so a stop for folding, lost resolution, a sawtooth or a collapsed
+    adaptive step that follows compression is physical (wrinkling, Lac et al. 2004), not a numerical failure."""
 
     def __init__(self, sim):
         m = self.model = sim.model
@@ -219,7 +219,7 @@ class Compression:
     def explain(stop: "StopRun", last: dict, threshold: float = 0.01) -> "StopRun":
         """The stop with its cause named when the last frame before it was compressed (more than
         `threshold` of some capsule's area under a negative principal tension)."""
-        if stop.condition not in ("fold", "resolution", "sawtooth") or not last or "compressed_area" not in last:
+        if stop.condition not in ("fold", "resolution", "sawtooth", "dt") or not last or "compressed_area" not in last:
             return stop
         c = int(np.argmax(last["compressed_area"]))
         if last["compressed_area"][c] <= threshold:

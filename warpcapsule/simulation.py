@@ -378,8 +378,37 @@ class Simulation:
                 st.rejections += 1
                 st.h = min(h_cap, hh * max(0.2, 0.9 * e ** (-1.0 / order)))
             if st.h < 1e-9 * max(1.0, self._t_end):
-                raise StopRun(f"the adaptive time step collapsed to {st.h:.3g}", "check the scene (a stiffer "
-                              "membrane needs a finer time resolution), or use a fixed time.dt", "dt")
+                raise health.Compression.explain(self._collapse(st.h), self.last_frame)
+
+    def _collapse(self, h: float) -> StopRun:
+        """The stop of a collapsed adaptive step, with the membrane's most compressed element named (energy
+        forces): a shape whose element is squeezed to a sliver in one direction has a rate that grows as its
+        height shrinks (latlong 48x24, neo-Hookean G = 5, kt 2.93: a pole-ring triangle at stretches 3.0 and
+        0.055, the velocity's sensitivity ~1e4 k there), which no step resolves, fixed or adaptive."""
+        reason, advice = f"the adaptive time step collapsed to {h:.3g}", ("check the scene (a stiffer membrane needs "
+                                                                         "a finer time resolution)")
+        if self.compression is not None:
+            from .analysis import TriangleTensions
+
+            tt = TriangleTensions(self)
+            self.velocity.forces.loads(self.state.x)
+            _, stretch, _, xf = tt.triangles(self)
+            t = int(np.argmin(stretch[:, 1]))
+            l1, l2 = float(stretch[t, 0]), float(stretch[t, 1])
+            c = int(tt.energy.tri_capsule_host[t])
+            tag = "" if self.model.n_capsules == 1 else f" of capsule {c}"
+            nodes = tt.energy.tris_host
+            centre = xf[nodes[tt.energy.tri_capsule_host == c].ravel()].mean(0)
+            r = xf[nodes[t]].mean(0) - centre
+            polar = float(np.degrees(np.arccos(np.clip(abs(r[2]) / max(np.linalg.norm(r), 1e-300), 0.0, 1.0))))
+            reason += (f"; the most compressed element{tag} has principal stretches {l1:.3g} and {l2:.3g} "
+                       f"({polar:.0f} degrees from the vorticity axis)")
+            if l2 < 0.25:
+                advice = (f"an element squeezed to {l2:.2g} of its rest length is the stiffest part of the membrane "
+                          "(its rate grows as its height shrinks): no time step resolves it, fixed or adaptive; the "
+                          "grid no longer resolves the shape there: use "
+                          + (self.monitor.finer[c] if self.monitor is not None else "a finer mesh"))
+        return StopRun(reason, advice, "dt")
 
     # -- the loop ----------------------------------------------------------------------------------
     def _catch_sigint(self):

@@ -140,11 +140,22 @@ REAL_AXIS_LIMIT = {"euler": 2.0, "rk2": 2.0, "rk3": 2.5127, "rk4": 2.7853, "rk23
 # are set above those peaks (tests/test_stability.py); the grid-scale elastic modes set it: force ~ Eh per unit
 # displacement, mobility ~ 1 / (mu h), so rho ~ Eh / (mu h_min).
 # Sheared shapes: early in the transient at G >= 0.5 the shape is stiffer than the rest state (elements
-# compressed to 0.7 of their rest size, the law stiffening under areal compression), up to 3.1 times on
-# geodesic s = 4 at G = 5 (scripts/sheared_stiffness.py, docs/stability/sheared_radius/transient/sheared_stiffness.md),
-# so rho h_min = max(c_rho s / G, c_rest s / G + c_shear): c_rest the measured peak at rest (c_rho less its
-# headroom), c_shear the excess, of order mu k a / (mu h_min) whatever G. Below G ~ 0.1-0.25 (where the
-# sheared shapes are less stiff than the rest state) the first term holds, so stiff runs keep their step.
+# compressed to 0.7 of their rest size, the neo-Hookean law stiffening under areal compression; not the
+# tensions): rho G h_min up to 4.2 times the rest value on geodesic s = 4 at G = 5 (scripts/sheared_stiffness.py,
+# docs/stability/sheared_radius/transient/sheared_stiffness.md), so
+# rho h_min = max(c_rho s / G, s (c_rest / G + c_shear)) with s the stiffness factor, c_rest the measured peak
+# at rest (c_rho less its headroom) and c_shear the excess (each scheme's, per mesh family; set so that the
+# estimate is at most 0.95 of every sheared shape's limit measured). Below G = (c_rho - c_rest) / c_shear
+# (0.1 latlong, 0.25 geodesic, 0.2 the seed's scheme) the first term holds, so stiff runs keep their step.
+
+# c_shear per mesh family for laws other than those the schemes' own was measured with (the neo-Hookean law on
+# the energy forces; the seed's law, there and on the seed's scheme, stays under it): Skalak's law hardens under
+# stretch and its sheared shapes stay stiff through the steady state. Measured with C = 1 and 10
+# (scripts/sheared_stiffness.py --law skalak; docs/stability/sheared_radius/transient/skalak-C1, -C10) on
+# geodesic s = 2, 3 and latlong 16x8, 24x12 at G = 0.5-5, kt 0.5-4: per unit of stiffness the excess needed up to
+# 1.38 (geodesic, C = 1, G = 0.5, kt 4) and 1.21 (latlong 24x12, C = 1, G = 0.5, kt 3); C = 10 needs less
+# (0.75, 0.53), so scaling by the stiffness covers it.
+SHEARED_C = {"skalak": {"latlong": 1.4, "geodesic": 1.45}}
 
 
 def min_spacing(N: int, M: int, aspect: float = 1.0) -> float:
@@ -162,7 +173,7 @@ def explicit_dt_limit(N: int, M: int, G: float, forces: str = "energy", integrat
 
 
 def dt_limit(h_min: float, G: float, forces: str = "energy", integrator: str = "rk2", law: str = "seed",
-             C: float = 1.0, mesh: str = "latlong", bending: float = 0.0) -> float:
+             C: float = 1.0, mesh: str = "latlong", bending: float = 0.0, sheared: bool = True) -> float:
     """Estimate of the largest stable k dt of an explicit integrator: r / rho (see c_rho above),
     for a mesh whose smallest node spacing is h_min.
 
@@ -175,9 +186,11 @@ def dt_limit(h_min: float, G: float, forces: str = "energy", integrator: str = "
     c_b kappa / h_min^3: the two stiff families are different modes (tangential and normal), and the
     measured spectral radius of both together is the larger one within 2 % (latlong 16x8 at beta = 0.01
     and 0.1; geodesic s = 2 at 0.01). So the step falls as h^3 on fine grids.
-    The in-plane rate covers the sheared shapes too (c_shear above): without that term the estimate was
-    up to 1.48 times the RK2 limit of the shape at kt 1 on geodesic s = 4 at G = 1 (1.98 at G = 2, 1.95 on
-    latlong 32x16 at G = 5 at kt 3); with it 0.88, 0.76, 0.91 (tests/test_stability.py).
+    The in-plane rate covers the sheared shapes too (c_shear above; sheared = False leaves it out, the rest
+    form): without that term the estimate was up to 1.48 and 1.53 times the RK2 limit of the shape at kt 1 on
+    geodesic s = 4 and 5 at G = 1, 3.14 on s = 4 at G = 5, 1.95 on latlong 32x16 at G = 5 (kt 3), 5.9 for
+    Skalak's law (C = 1, geodesic s = 3, G = 5, kt 3); with it at most 0.96 (0.98 for the seed's scheme, 32x16
+    at G = 2, kt 2) on every stable sheared shape measured (tests/test_stability.py checks six).
     """
     from . import laws
 
@@ -187,7 +200,11 @@ def dt_limit(h_min: float, G: float, forces: str = "energy", integrator: str = "
 
     scheme = FORCES.get(forces)
     # at rest c_rho (with its headroom over the measured peak c_rest); sheared shapes add c_shear / h_min
-    rho = max(scheme.c_rho[mesh] * stiffness / G, scheme.c_rest[mesh] * stiffness / G + scheme.c_shear[mesh]) / h_min
+    # (sheared = False: the rest form alone, for comparisons)
+    rho = scheme.c_rho[mesh] * stiffness / G
+    if sheared:
+        rho = max(rho, stiffness * (scheme.c_rest[mesh] / G + SHEARED_C.get(law, scheme.c_shear)[mesh]))
+    rho /= h_min
     if bending > 0:  # the bending modes: rho_b = c_b kappa / (mu h_min^3), kappa = beta / G (components/bending.py)
         from .components.bending import Bending
 
