@@ -35,7 +35,6 @@ from warpcapsule import analysis, stability, stepper
 from warpcapsule import model as mdl
 from warpcapsule import scene as sc
 from warpcapsule import simulation as sim
-from warpcapsule.components import FORCES
 from warpcapsule.mesh import MESHES
 
 
@@ -92,18 +91,19 @@ def summary(rows: list, path: Path):
 
 def compare_auto(specs: str, t_end: float, law: str, forces: str, out: Path, C: float = 1.0):
     """dt = "auto" runs (the default scene's time section) with the estimate's sheared term and without it
-    (c_shear zeroed): the estimate's cap 0.9 estimate (limit_cap), the step's cap min(time.dt_max, limit_cap),
+    (dt_limit(sheared=False), the rest form): the estimate's cap 0.9 estimate (limit_cap), the step's cap min(time.dt_max, limit_cap),
     steps, rejections, final D_xy.
     specs: MESH@G,... (e.g. geodesic:3@1,latlong:24x12@0.2). Written per row to OUT/auto_steps.csv."""
+    import functools
     from unittest import mock
 
-    scheme = FORCES.get(forces)
     rows = []
     for spec in specs.split(","):
         ms, G = spec.split("@")
         scene = scene_for(ms, float(G), law, forces, t_end, C)
         for name, zero in (("without the term", True), ("with it", False)):
-            with mock.patch.dict(scheme.c_shear, {k: 0.0 for k in scheme.c_shear} if zero else {}):
+            rest_form = functools.partial(stepper.dt_limit, sheared=False)  # without the term: the rest form
+            with mock.patch.object(stepper, "dt_limit", rest_form if zero else stepper.dt_limit):
                 limit = 0.9 * stepper.scene_dt_limit(scene)
                 cap = min(float(scene.time.dt_max), limit)
                 s = sim.Simulation(mdl.Model.from_scene(scene))
@@ -123,7 +123,8 @@ def main(argv=None):
     ap.add_argument("--C", type=float, default=1.0, help="membrane.C (Skalak's area-dilation ratio)")
     ap.add_argument("--forces", default="energy", help='membrane.forces ("seed": with --law seed, latlong meshes)')
     ap.add_argument("--tol", type=float, default=1e-4, help="ARPACK's relative tolerance")
-    ap.add_argument("--reread", default=None, help="CSV,...: earlier rows with the estimate columns recomputed")
+    ap.add_argument("--reread", default=None, help="CSV,...: earlier rows with the estimate columns recomputed (rows "
+                    "without law, forces or C columns take --law, --forces, --C)")
     ap.add_argument("--compare-auto", default=None, help='MESH@G,...: dt = "auto" runs to the last --kt with the '
                     "estimate's sheared term and without it (OUT/auto_steps.csv)")
     ap.add_argument("--out", default="sheared_stiffness")
@@ -141,14 +142,16 @@ def main(argv=None):
                              for k, v in r.items() if k != "extra"})  # extra: rho_h_G - c_el, an early column
                 C = rows[-1].get("C", float("nan"))
                 rows[-1]["C"] = a.C if C != C else C  # rows before the column (or empty there): --C
-                rows[-1].setdefault("law", a.law)
-                rows[-1].setdefault("forces", a.forces)
+                for k in ("law", "forces"):  # rows before the columns: --law, --forces
+                    rows[-1][k] = rows[-1].get(k) or getattr(a, k)
         seen, kept = set(), []
         for r in rows:  # a point measured again (a later run to a longer kt) once, the first
             key = (r["mesh"], r["law"], r["forces"], r.get("C", 1.0), r["G"], r["kt"])
             if key not in seen:
                 seen.add(key)
                 kept.append(r)
+        if len(kept) < len(rows):
+            print(f"sheared_stiffness --reread: {len(rows) - len(kept)} points measured twice, the first kept")
         estimates(kept)
         write_csv(out / "sheared_stiffness.csv", kept)
         summary(kept, out / "sheared_stiffness.md")

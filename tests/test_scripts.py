@@ -262,6 +262,10 @@ def test_sheared_stiffness_measures_the_transient(tmp_path):
     assert [r["estimate"] for r in auto] == ["without the term", "with it"]
     assert float(auto[1]["limit_cap"]) < float(auto[0]["limit_cap"]) and all(r["status"] == "completed" for r in auto)
     assert auto[0]["cap"] == auto[1]["cap"] == "0.05" and auto[0]["steps"] == auto[1]["steps"]  # dt_max binds
+    # Skalak's law has its own term (stepper.SHEARED_C): the comparison takes it out too
+    ss.main(["--compare-auto", "geodesic:1@2", "--law", "skalak", "--kt", "0.1", "--out", str(tmp_path / "sk")])
+    sk = list(csv.DictReader(open(tmp_path / "sk" / "auto_steps.csv")))
+    assert float(sk[1]["limit_cap"]) < 0.5 * float(sk[0]["limit_cap"])
     # a CSV with the early 'extra' column, empty on some rows (rows of two script versions merged), rereads
     with open(tmp_path / "mixed.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=["extra", *rows[0]])

@@ -189,11 +189,15 @@ def test_every_force_scheme_has_its_step_constants():
     so the sheared form never lowers the rest estimate's rate."""
     from warpcapsule.components import FORCES
 
+    from warpcapsule import laws, stepper
+
     for name in FORCES.names():
         f = FORCES.get(name)
         assert set(f.c_rho) == set(f.c_rest) == set(f.c_shear), name
         for mesh in f.c_rho:
             assert 0 < f.c_rest[mesh] <= f.c_rho[mesh] and f.c_shear[mesh] >= 0, (name, mesh)
+    for (forces, law), c in stepper.SHEARED_C.items():  # the laws' own terms: every family of their scheme
+        assert forces in FORCES.names() and law in laws.LAWS and set(c) == set(FORCES.get(forces).c_rho)
 
 
 def _sheared_margins(keys, G, kt, tol=1e-4):
@@ -213,20 +217,28 @@ def _sheared_margins(keys, G, kt, tol=1e-4):
     h = MESHES.get(c.mesh).min_spacing(c)
     est, rest = (stepper.dt_limit(h, G, mb.forces, "rk2", mb.law, mb.C, c.mesh, sheared=sh) for sh in (True, False))
     assert est == stepper.scene_dt_limit(m.scene)
-    return est * rho / 2.0, rest * rho / 2.0
+    # the same with half the term: above 1 where the shape needs more than half of it
+    from unittest import mock
+
+    from warpcapsule.components import FORCES
+
+    table = stepper.SHEARED_C.get((mb.forces, mb.law), FORCES.get(mb.forces).c_shear)
+    with mock.patch.dict(table, {c.mesh: 0.5 * table[c.mesh]}):
+        half = stepper.dt_limit(h, G, mb.forces, "rk2", mb.law, mb.C, c.mesh)
+    return est * rho / 2.0, rest * rho / 2.0, half * rho / 2.0
 
 
-SHEARED = {"geodesic-2-G2-kt1.5": ({"capsule.mesh": "geodesic", "capsule.subdivisions": 2}, 2.0, 1.5),
-           "geodesic-3-G1-kt1": ({"capsule.mesh": "geodesic", "capsule.subdivisions": 3}, 1.0, 1.0),
-           "latlong-24x12-G5-kt3": ({"capsule.grid": [24, 12]}, 5.0, 3.0),
+SHEARED = {"geodesic-2-G2-kt1.5": ({"capsule.mesh": "geodesic", "capsule.subdivisions": 2}, 2.0, 1.5, False),
+           "geodesic-3-G1-kt1": ({"capsule.mesh": "geodesic", "capsule.subdivisions": 3}, 1.0, 1.0, True),
+           "latlong-24x12-G5-kt3": ({"capsule.grid": [24, 12]}, 5.0, 3.0, True),
            "skalak-C1-geodesic-2-G1-kt3": ({"capsule.mesh": "geodesic", "capsule.subdivisions": 2,
-                                            "membrane.law": "skalak", "membrane.C": 1.0}, 1.0, 3.0)}
+                                            "membrane.law": "skalak", "membrane.C": 1.0}, 1.0, 3.0, True)}
 SHEARED_FINE = {"geodesic-4-G1-kt1": ({"capsule.mesh": "geodesic", "capsule.subdivisions": 4}, 1.0, 1.0),
                 "latlong-32x16-G5-kt3": ({"capsule.grid": [32, 16]}, 5.0, 3.0)}
 
 
-@pytest.mark.parametrize("keys, G, kt", list(SHEARED.values()), ids=list(SHEARED))
-def test_the_step_estimate_stays_within_the_sheared_shapes_limit(keys, G, kt):
+@pytest.mark.parametrize("keys, G, kt, needs_most", list(SHEARED.values()), ids=list(SHEARED))
+def test_the_step_estimate_stays_within_the_sheared_shapes_limit(keys, G, kt, needs_most):
     """Early in the shear transient at G >= 0.5 the shape is stiffer than the rest state (compressed elements,
     the neo-Hookean law stiffening under areal compression): the rest form c_rho / (G h_min) was measured at
     1.508, 1.376 and 1.706 times these shapes' RK2 limits (docs/stability/sheared_radius/transient/sheared_stiffness.md;
@@ -234,14 +246,16 @@ def test_the_step_estimate_stays_within_the_sheared_shapes_limit(keys, G, kt):
     at kt 3 (transient/skalak-C1/; up to 5.9). The estimate's term c_shear / h_min keeps it below them
     (0.580, 0.818, 0.797, 0.749 measured); the rest form's margin above 1.1 shows each case tests the term,
     and each needs most of its c_shear (latlong 24x12 at G = 5, kt 3: >= 0.063 of 0.10; geodesic s = 3 at
-    G = 1: >= 0.37 of 0.55; Skalak on s = 2: >= 0.97 of 1.45, above the neo-Hookean 0.55)."""
-    today, rest_form = _sheared_margins(keys, G, kt)
+    G = 1: >= 0.37 of 0.55; Skalak on s = 2: >= 0.97 of 1.45, above the neo-Hookean 0.55): with half of it
+    their margin is above 1."""
+    today, rest_form, half = _sheared_margins(keys, G, kt)
     assert today <= 1.0 and rest_form > 1.1, (today, rest_form)
+    assert half > 1.0 if needs_most else half <= 1.0, half
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("keys, G, kt", list(SHEARED_FINE.values()), ids=list(SHEARED_FINE))
 def test_the_step_estimate_stays_within_the_sheared_shapes_limit_on_finer_grids(keys, G, kt):
     """Measured: rest form 1.477, 1.951; today 0.878, 0.912 (geodesic s = 4 at G = 1, latlong 32x16 at G = 5)."""
-    today, rest_form = _sheared_margins(keys, G, kt, tol=1e-3)
+    today, rest_form, _ = _sheared_margins(keys, G, kt, tol=1e-3)
     assert today <= 1.0 and rest_form > 1.1, (today, rest_form)

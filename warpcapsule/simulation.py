@@ -384,9 +384,9 @@ class Simulation:
         """The stop of a collapsed adaptive step, with the membrane's most compressed element named (energy
         forces): a shape whose element is squeezed to a sliver in one direction has a rate that grows as its
         height shrinks (latlong 48x24, neo-Hookean G = 5, kt 2.93: a pole-ring triangle at stretches 3.0 and
-        0.055, the velocity's sensitivity ~1e4 k there), which no step resolves, fixed or adaptive."""
-        reason, advice = f"the adaptive time step collapsed to {h:.3g}", ("check the scene (a stiffer membrane needs "
-                                                                         "a finer time resolution)")
+        0.0023, the velocity's sensitivity ~1e4 k there), which no step resolves, fixed or adaptive."""
+        reason = f"the adaptive time step collapsed to {h:.3g}"
+        advice = "check the scene (a stiffer membrane needs a finer time resolution), or use a fixed time.dt"
         if self.compression is not None:
             from .analysis import TriangleTensions
 
@@ -395,19 +395,22 @@ class Simulation:
             _, stretch, _, xf = tt.triangles(self)
             t = int(np.argmin(stretch[:, 1]))
             l1, l2 = float(stretch[t, 0]), float(stretch[t, 1])
-            c = int(tt.energy.tri_capsule_host[t])
+            e = tt.energy
+            c = int(e.tri_capsule_host[t])
             tag = "" if self.model.n_capsules == 1 else f" of capsule {c}"
-            nodes = tt.energy.tris_host
-            centre = xf[nodes[tt.energy.tri_capsule_host == c].ravel()].mean(0)
-            r = xf[nodes[t]].mean(0) - centre
+            centre = xf[np.unique(e.tris_host[e.tri_capsule_host == c])].mean(0)  # the capsule's nodes, once each
+            r = xf[e.tris_host[t]].mean(0) - centre
             polar = float(np.degrees(np.arccos(np.clip(abs(r[2]) / max(np.linalg.norm(r), 1e-300), 0.0, 1.0))))
             reason += (f"; the most compressed element{tag} has principal stretches {l1:.3g} and {l2:.3g} "
                        f"({polar:.0f} degrees from the vorticity axis)")
             if l2 < 0.25:
                 advice = (f"an element squeezed to {l2:.2g} of its rest length is the stiffest part of the membrane "
-                          "(its rate grows as its height shrinks): no time step resolves it, fixed or adaptive; the "
-                          "grid no longer resolves the shape there: use "
-                          + (self.monitor.finer[c] if self.monitor is not None else "a finer mesh"))
+                          "(its rate grows as its height shrinks): no time step resolves it, fixed or adaptive, and "
+                          "the grid no longer resolves the shape there")
+                last = self.last_frame or {}
+                if float(np.max(last.get("compressed_area", [0.0]))) <= 0.01:  # else explain() names compression
+                    finer = self.monitor.finer[c] if self.monitor is not None else "a finer mesh"
+                    advice += f": use {finer}"
         return StopRun(reason, advice, "dt")
 
     # -- the loop ----------------------------------------------------------------------------------

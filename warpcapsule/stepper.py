@@ -146,16 +146,19 @@ REAL_AXIS_LIMIT = {"euler": 2.0, "rk2": 2.0, "rk3": 2.5127, "rk4": 2.7853, "rk23
 # rho h_min = max(c_rho s / G, s (c_rest / G + c_shear)) with s the stiffness factor, c_rest the measured peak
 # at rest (c_rho less its headroom) and c_shear the excess (each scheme's, per mesh family; set so that the
 # estimate is at most 0.95 of every sheared shape's limit measured). Below G = (c_rho - c_rest) / c_shear
-# (0.1 latlong, 0.25 geodesic, 0.2 the seed's scheme) the first term holds, so stiff runs keep their step.
+# (0.1 latlong, 0.25 geodesic, 0.2 the seed's scheme; Skalak's law: SHEARED_C below) the first term holds, so
+# stiff runs keep their step.
 
 # c_shear per mesh family for laws other than those the schemes' own was measured with (the neo-Hookean law on
 # the energy forces; the seed's law, there and on the seed's scheme, stays under it): Skalak's law hardens under
 # stretch and its sheared shapes stay stiff through the steady state. Measured with C = 1 and 10
 # (scripts/sheared_stiffness.py --law skalak; docs/stability/sheared_radius/transient/skalak-C1, -C10) on
 # geodesic s = 2, 3 and latlong 16x8, 24x12 at G = 0.5-5, kt 0.5-4: per unit of stiffness the excess needed up to
-# 1.38 (geodesic, C = 1, G = 0.5, kt 4) and 1.21 (latlong 24x12, C = 1, G = 0.5, kt 3); C = 10 needs less
-# (0.75, 0.53), so scaling by the stiffness covers it.
-SHEARED_C = {"skalak": {"latlong": 1.4, "geodesic": 1.45}}
+# 1.37 (geodesic, C = 1, G = 0.5, kt 4) and 1.21 (latlong 24x12, C = 1, G = 0.5, kt 3); C = 10 needs less
+# (0.67, 0.52), so scaling by the stiffness covers it. Measured at G >= 0.5: below, down to the crossover
+# (c_rho - c_rest) / c_shear = 0.097 (geodesic), 0.007 (latlong), it is an extrapolation that shortens the step.
+# Keyed by (forces, law): Skalak on the seed's scheme keeps that scheme's (unmeasured for that pairing).
+SHEARED_C = {("energy", "skalak"): {"latlong": 1.4, "geodesic": 1.45}}
 
 
 def min_spacing(N: int, M: int, aspect: float = 1.0) -> float:
@@ -203,7 +206,7 @@ def dt_limit(h_min: float, G: float, forces: str = "energy", integrator: str = "
     # (sheared = False: the rest form alone, for comparisons)
     rho = scheme.c_rho[mesh] * stiffness / G
     if sheared:
-        rho = max(rho, stiffness * (scheme.c_rest[mesh] / G + SHEARED_C.get(law, scheme.c_shear)[mesh]))
+        rho = max(rho, stiffness * (scheme.c_rest[mesh] / G + SHEARED_C.get((forces, law), scheme.c_shear)[mesh]))
     rho /= h_min
     if bending > 0:  # the bending modes: rho_b = c_b kappa / (mu h_min^3), kappa = beta / G (components/bending.py)
         from .components.bending import Bending

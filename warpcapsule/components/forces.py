@@ -179,8 +179,8 @@ class SeedForces(_Sources):
     # at rest (seed's law) 0.136, 0.161, 0.180, 0.190, 0.190, 0.184 on 8x4, 16x8, 24x12, 32x16, 48x24, 64x32
     # (0.18, from the three coarsest, was 1.054 times the limit on 32x16 and 48x24)
     c_rho = {"latlong": 0.20}
-    # sheared shapes (stepper.dt_limit: rho h_min = max(c_rho / G, c_rest / G + c_shear)): c_rest the measured
-    # peak; c_shear for 24x12 at G = 2 (kt 3: rho G h_min 0.240) and 32x16 at G = 1 (0.217), margin <= 0.95
+    # sheared shapes (stepper.dt_limit: rho h_min = max(c_rho s / G, s (c_rest / G + c_shear))): c_rest the
+    # measured peak; c_shear for 24x12 at G = 2 (kt 3: rho G h_min 0.240) and 32x16 at G = 1 (0.217), margin <= 0.95
     # (0.038 needed); 32x16 at G = 2 reads 0.982 at kt 2 (0.055 for 0.95) and grows a mode (Re sigma > 0) by
     # kt 3 that no step holds
     c_rest, c_shear = {"latlong": 0.19}, {"latlong": 0.05}
@@ -262,8 +262,8 @@ class EnergyForces(_Sources):
     # coarsest, let a fixed step on 48x24 grow a grid-scale mode); geodesic 0.369, 0.422, 0.437, 0.444, 0.452
     # (s = 1-5: rising 0.008 a level, so 0.60 covers every s a GPU runs)
     c_rho = {"latlong": 0.43, "geodesic": 0.60}
-    # sheared shapes (stepper.dt_limit: rho h_min = max(c_rho / G, c_rest / G + c_shear)): c_rest the measured
-    # peak at rest; c_shear the largest excess over the transient, G = 0.1-5, kt 0.25 to where the runs lose
+    # sheared shapes (stepper.dt_limit: rho h_min = max(c_rho s / G, s (c_rest / G + c_shear))): c_rest the
+    # measured peak at rest; c_shear the largest excess over the transient, G = 0.1-5, kt 0.25 to where the runs lose
     # resolution (scripts/sheared_stiffness.py): for a margin <= 0.95 it needed 0.49 on geodesic s = 4 at G = 0.5,
     # kt 0.5, and at G = 1, kt 1 0.41, 0.47, 0.51 on s = 3, 4, 5; latlong 0.093 on 32x16 at G = 5, kt 3, 0.066 on
     # 48x24 at kt 2. Skalak's law has its own (stepper.SHEARED_C)
