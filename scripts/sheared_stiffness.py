@@ -62,11 +62,9 @@ def estimates(rows: list):
     without the sheared shapes' term), with their margins estimate rho / 2 (> 1: the estimate is above that
     shape's limit)."""
     for r in rows:
-        C = float(r.get("C", 1.0))
-        c = scene_for(r["mesh"], r["G"], r["law"], r["forces"], 1.0, C).capsules[0]
-        h = MESHES.get(c.mesh).min_spacing(c)
-        est, est_rest = (stepper.dt_limit(h, r["G"], r["forces"], "rk2", r["law"], C, c.mesh, sheared=sh)
-                         for sh in (True, False))
+        scene = scene_for(r["mesh"], r["G"], r["law"], r["forces"], 1.0, float(r.get("C", 1.0))).replace(
+            **{"time.integrator": "rk2", "time.dt": 1e-3, "time.check_dt": False})
+        est, est_rest = (stepper.scene_dt_limit(scene, sheared=sh) for sh in (True, False))
         r.update(estimate=est, margin=est * r["rho"] / 2.0, estimate_rest_form=est_rest,
                  margin_rest_form=est_rest * r["rho"] / 2.0)
 
@@ -91,7 +89,7 @@ def summary(rows: list, path: Path):
 
 def compare_auto(specs: str, t_end: float, law: str, forces: str, out: Path, C: float = 1.0):
     """dt = "auto" runs (the default scene's time section) with the estimate's sheared term and without it
-    (dt_limit(sheared=False), the rest form): the estimate's cap 0.9 estimate (limit_cap), the step's cap min(time.dt_max, limit_cap),
+    (scene_dt_limit(sheared=False), the rest form): the estimate's cap 0.9 estimate (limit_cap), the step's cap min(time.dt_max, limit_cap),
     steps, rejections, final D_xy.
     specs: MESH@G,... (e.g. geodesic:3@1,latlong:24x12@0.2). Written per row to OUT/auto_steps.csv."""
     import functools
@@ -102,8 +100,8 @@ def compare_auto(specs: str, t_end: float, law: str, forces: str, out: Path, C: 
         ms, G = spec.split("@")
         scene = scene_for(ms, float(G), law, forces, t_end, C)
         for name, zero in (("without the term", True), ("with it", False)):
-            rest_form = functools.partial(stepper.dt_limit, sheared=False)  # without the term: the rest form
-            with mock.patch.object(stepper, "dt_limit", rest_form if zero else stepper.dt_limit):
+            rest_form = functools.partial(stepper.scene_dt_limit, sheared=False)  # without the term: the rest form
+            with mock.patch.object(stepper, "scene_dt_limit", rest_form if zero else stepper.scene_dt_limit):
                 limit = 0.9 * stepper.scene_dt_limit(scene)
                 cap = min(float(scene.time.dt_max), limit)
                 s = sim.Simulation(mdl.Model.from_scene(scene))

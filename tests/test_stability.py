@@ -201,11 +201,10 @@ def test_every_force_scheme_has_its_step_constants():
 
 
 def _sheared_margins(keys, G, kt, tol=1e-4):
-    """The RK2 estimate (today's, and the rest form c_rho / (G h_min) alone: dt_limit(sheared=False)) over the
+    """The RK2 estimate (today's, and the rest form c_rho / (G h_min) alone: scene_dt_limit(sheared=False)) over the
     explicit limit 2 / rho of the shape after kt of shear (neo-Hookean unless keys say, dt = "auto"), rho
     measured matrix-free there, flow off (ARPACK's relative tolerance tol: the margins to about that)."""
     from warpcapsule import simulation, stepper
-    from warpcapsule.mesh import MESHES
 
     base = {"membrane.law": "neo-hookean", "membrane.G": G, **keys}
     s = simulation.Simulation(make_model(**{**base, "time.t_end": kt, "output.frames": False}))
@@ -214,9 +213,7 @@ def _sheared_margins(keys, G, kt, tol=1e-4):
     m = make_model(**{**base, "time.integrator": "rk2", "time.dt": 1e-3, "time.check_dt": False})
     rho = stability.spectral_radius(m, x=s.state.x.numpy(), k=3, tol=tol).rho_G / G
     c, mb = m.scene.capsules[0], m.scene.membrane_of(0)
-    h = MESHES.get(c.mesh).min_spacing(c)
-    est, rest = (stepper.dt_limit(h, G, mb.forces, "rk2", mb.law, mb.C, c.mesh, sheared=sh) for sh in (True, False))
-    assert est == stepper.scene_dt_limit(m.scene)
+    est, rest = (stepper.scene_dt_limit(m.scene, sheared=sh) for sh in (True, False))
     # the same with half the term: above 1 where the shape needs more than half of it
     from unittest import mock
 
@@ -224,7 +221,7 @@ def _sheared_margins(keys, G, kt, tol=1e-4):
 
     table = stepper.SHEARED_C.get((mb.forces, mb.law), FORCES.get(mb.forces).c_shear)
     with mock.patch.dict(table, {c.mesh: 0.5 * table[c.mesh]}):
-        half = stepper.dt_limit(h, G, mb.forces, "rk2", mb.law, mb.C, c.mesh)
+        half = stepper.scene_dt_limit(m.scene)
     return est * rho / 2.0, rest * rho / 2.0, half * rho / 2.0
 
 

@@ -215,9 +215,9 @@ def dt_limit(h_min: float, G: float, forces: str = "energy", integrator: str = "
     return REAL_AXIS_LIMIT[integrator] / rho
 
 
-def scene_dt_limit(scene) -> float:
+def scene_dt_limit(scene, sheared: bool = True) -> float:
     """dt_limit for a scene (the smallest over its capsules, each by its mesh family's spacing and its own
-    membrane)."""
+    membrane); sheared = False: the rest form (dt_limit)."""
     from .mesh import MESHES
 
     explicit = scene.numerics.bending_step == "explicit"  # "stabilized": no bending limit
@@ -226,7 +226,7 @@ def scene_dt_limit(scene) -> float:
     for i, c in enumerate(scene.capsules):
         m = scene.membrane_of(i)  # the capsule's own law, G, C, bending
         out.append(dt_limit(MESHES.get(c.mesh).min_spacing(c), m.G, m.forces, scene.time.integrator, m.law, m.C,
-                            c.mesh, m.bending if explicit else 0.0) * lambda_dt_factor(lam, c.mesh))
+                            c.mesh, m.bending if explicit else 0.0, sheared) * lambda_dt_factor(lam, c.mesh))
     return min(out)
 
 
