@@ -18,7 +18,7 @@ B. Whole RK2 steps (membrane forces, load density, sources, all-pairs, near-sing
 C. The components of one velocity evaluation of a suspension (K capsules of NxM on a cubic lattice
    whose neighbours are --gap apart, so the near field between capsules has work): membrane forces,
    far field, each capsule's near field, the near field between capsules, the volume constraint,
-   in ms and as a share of the evaluation.
+   in ms and as a share of the evaluation; --cases-c 1x128x64,... gives one capsule's breakdown (issue 21).
 Writes benchmark.md (and .csv) into --out.
 """
 
@@ -366,6 +366,8 @@ def main(argv=None):
     ap.add_argument("--grids-b", default=None, help="part B: grids NxM,... instead of the default list")
     ap.add_argument("--cases", default=None,
                     help="part A cases instead of the default list: KxNxM,... (K capsules of an NxM grid), e.g. 16x64x32")
+    ap.add_argument("--cases-c", default=None,
+                    help="part C cases instead of the default list: KxNxM,..., e.g. 1x128x64 (one capsule's step breakdown)")
     a = ap.parse_args(argv)
     wp.init()
     if not a.no_torch and "A" in a.parts and wp.get_device(a.device).is_cuda:
@@ -395,7 +397,10 @@ def main(argv=None):
     if "B" in a.parts:
         part_b(a.device, grids_b, precisions_b, rows, graphs=(True,) if a.graph_only else None)
     if "C" in a.parts:
-        part_c(a.device, [(8, (16, 8))] if a.small else [(8, (32, 16)), (64, (32, 16))], rows)
+        cases_c = [(8, (16, 8))] if a.small else [(8, (32, 16)), (64, (32, 16))]
+        if a.cases_c:
+            cases_c = [(len(grids), grids[0]) for _, grids in (parse_case(c) for c in a.cases_c.split(","))]
+        part_c(a.device, cases_c, rows)
     write(Path(a.out), rows, a.device, peaks)
 
 

@@ -268,3 +268,51 @@ def test_a_collapsed_adaptive_step_names_the_most_compressed_element():
     seed = simulation.Simulation(make_model(**{"capsule.grid": [16, 8], "membrane.forces": "seed"}))
     plain = seed._collapse(1e-10)
     assert plain.reason == "the adaptive time step collapsed to 1e-10" and "finer time resolution" in plain.advice
+
+
+@pytest.mark.parametrize("grid", [[16, 8], [24, 12]])
+def test_a_collapsed_refined_triangle_stops_the_run(grid):
+    """The energy is summed over a refined membrane whose nodes are interpolated from the grid's
+    (x_fine = S x), so a refined triangle can collapse while the grid's own look healthy (latlong 48x24,
+    neo-Hookean G = 5, kt 2.93: stretches 3.0 and 0.0023, the grid's triangles at 0.41 of their area or more).
+    Here the smallest correction of the grid's nodes that puts an interpolated corner of a refined triangle
+    on the opposite edge (at its rest projection: a linear condition on x) collapses that triangle exactly;
+    for the first such triangle whose grid triangles stay unfolded (area ratio > 0.05, normal cosine > 0)
+    the check stops with "fold" and names the refined membrane; the areas match a host recomputation
+    through forces.refined_membrane's map. Geodesic meshes sum over their own triangles: nothing more."""
+    from warpcapsule.components.forces import refined_membrane
+    from warpcapsule.reference import triangle_areas
+
+    m = make_model(**{"capsule.grid": grid})
+    s = simulation.Simulation(m)
+    f = refined_membrane(m.mesh)
+    S = np.zeros((f["X"].shape[0], m.n_nodes))
+    for r in range(S.shape[0]):
+        S[r, f["S_idx"][f["S_start"][r]:f["S_start"][r + 1]]] = f["S_w"][f["S_start"][r]:f["S_start"][r + 1]]
+    tris, coarse, X0 = f["triangles"], set(f["coarse_to_fine"].tolist()), S @ m.X
+    tried = 0
+    for t, k in ((t, k) for t, tr in enumerate(tris) for k in range(3) if tr[k] not in coarse):
+        c, a, b = tris[t][[k, (k + 1) % 3, (k + 2) % 3]]
+        al = np.dot(X0[c] - X0[b], X0[a] - X0[b]) / np.dot(X0[a] - X0[b], X0[a] - X0[b])
+        w = S[c] - al * S[a] - (1.0 - al) * S[b]  # x_fine[c] - its point on the edge ab = w @ x
+        x = m.X - np.outer(w, w @ m.X) / (w @ w)
+        h = s.monitor.measure(wp.array(x, dtype=m.types.vec3, device=m.device))
+        tried += 1
+        if h["min_area"][0] > 0.05 and h["min_cos"][0] > 0.0:
+            break
+    else:
+        pytest.fail("no refined triangle collapses with the grid's unfolded")
+    xf = S @ x
+    np.testing.assert_allclose(xf[c], al * xf[a] + (1.0 - al) * xf[b], atol=1e-13)
+    np.testing.assert_allclose(h["min_area_refined"][0], (triangle_areas(xf, tris) / triangle_areas(X0, tris)).min(),
+                               atol=1e-12)
+    assert h["min_area_refined"][0] < 1e-10, h
+    with pytest.raises(health.StopRun, match="refined membrane folded or collapsed") as e:
+        s.monitor.check(s, wp.array(x, dtype=m.types.vec3, device=m.device))
+    assert e.value.condition == "fold" and "the grid's own triangles" in e.value.reason
+    print(f"{grid}: refined triangle {t} of {len(tris)} ({tried} tried); the grid's area ratio {h['min_area'][0]:.3g}")
+    # the rest shape passes; without the refinement, or on a geodesic mesh, there is nothing more to check
+    assert s.monitor.measure(s.state.x)["min_area_refined"][0] == pytest.approx(1.0)
+    for keys in ({"capsule.grid": grid, "numerics.membrane_refine": 0}, {"capsule.mesh": "geodesic"}):
+        plain = simulation.Simulation(make_model(**keys))
+        assert plain.monitor.refined is None and "min_area_refined" not in plain.monitor.measure(plain.state.x)

@@ -1,6 +1,7 @@
 """Smoke tests: every script runs with its tiny option and writes what it says (the science runs
 behind these are the scripts' full options; their results are in docs/)."""
 
+import csv
 import sys
 from pathlib import Path
 
@@ -111,6 +112,13 @@ def test_benchmark_part_c(tmp_path):
     benchmark.main(["--parts", "C", "--small", "--out", str(tmp_path)])
     text = (tmp_path / "benchmark.md").read_text()
     assert "near field between capsules" in text and "far field" in text
+    # --cases-c: one capsule's breakdown (no pass between capsules)
+    benchmark.main(["--parts", "C", "--cases-c", "1x12x6", "--out", str(tmp_path / "one")])
+    rows = list(csv.DictReader(open(tmp_path / "one" / "benchmark.csv")))
+    comps = [r["component"] for r in rows]
+    assert {r["case"] for r in rows} == {"1 x 12x6"} and "near field between capsules" not in comps
+    assert {"forces", "far field", "near field (each capsule's own)"} <= set(comps)
+    assert all(0.0 < float(r["share"]) < 1.5 for r in rows)
 
 
 def test_wrinkles_script(tmp_path):

@@ -4,7 +4,9 @@ Detectors (device reductions in kernels/health.py; thresholds in the scene's [ch
   non-finite node positions;
   an inverted, folded or collapsed element: a triangle whose area falls below checks.min_area of its
     unstressed area, or whose normal makes more than checks.normal_angle degrees with its nodes'
-    normals (90 degrees or more: folded through its neighbours);
+    normals (90 degrees or more: folded through its neighbours); with the energy forces on a refined
+    membrane (numerics.membrane_refine = 1) the same area and fold tests on the refined triangles the
+    energy is summed over, whose nodes are interpolated from the grid's;
   loss of resolution: the same angle test (large angles between neighbouring normals mean the grid
     no longer resolves the curvature), and an element aspect ratio grown checks.aspect_growth-fold;
   grid-scale (sawtooth) oscillation: the Nyquist component of the nodes along any xi-line or great
@@ -82,7 +84,10 @@ def umbrella_tables(model):
 
 
 class HealthMonitor:
-    def __init__(self, model):
+    def __init__(self, model, forces=None):
+        """forces: the run's membrane-force component; with the energy forces on a refined membrane
+        (numerics.membrane_refine = 1) the refined triangles the energy is summed over are checked for
+        folding and collapse too (`refined`)."""
         self.model = model
         self.cfg = model.scene.checks
         mesh = model.mesh
@@ -101,6 +106,7 @@ class HealthMonitor:
                         nonfinite=m.zeros(wp.int32, nc), hf=m.zeros(s, (nc, 3)), nyq=m.zeros(s, nc),
                         vol=m.zeros(s, nc))
         self.umbrella = umbrella_tables(model)
+        self.refined = self._refined_tables(forces, nc)
         self.V0 = dg.volume_area(X, tris, mesh.tri_weight, mesh.capsule_tri_start)[0]
         self.last = {}
         # the advice for each capsule's mesh
@@ -109,6 +115,29 @@ class HealthMonitor:
         from .contact import Gaps
 
         self.gaps = Gaps(model) if Gaps.needs(model.scene) else None  # several capsules only
+
+    def _refined_tables(self, forces, nc):
+        """Device tables of the refined membrane's triangles (components/forces.py EnergyForces with
+        numerics.membrane_refine = 1), or None. Their nodes are interpolated from the grid's (x_fine = S x),
+        so a refined triangle can collapse while the grid's own triangles look healthy: latlong 48x24,
+        neo-Hookean G = 5, kt 2.93, a refined pole-ring triangle at principal stretches 3.0 and 0.0023
+        (area ratio 0.007) while every grid triangle kept 0.41 of its area or more."""
+        if forces is None or not getattr(forces, "refined", False):
+            return None
+        m, T, t, e = self.model, self.model.types, forces.tables, forces.energy
+        if e.n_nodes == m.n_nodes and np.array_equal(e.tris_host, m.mesh.triangles):
+            return None  # the energy's triangles are the grid's own (geodesic meshes): checked already
+        xf = m.zeros(T.vec3, e.n_nodes)
+        mk.launch_sparse_apply(mk.build(m.scalar), m.vectors(self.model.mesh.X), t["S_start"], t["S_idx"], t["S_w"], xf)
+        Xf, tris = xf.numpy().astype(np.float64), e.tris_host
+        S0 = triangle_areas(Xf, tris)
+        d = [Xf[tris[:, (k + 1) % 3]] - Xf[tris[:, k]] for k in range(3)]
+        emax = np.max([np.sum(v * v, 1) for v in d], axis=0)
+        return dict(k=mk.build(m.scalar), x=xf, tris=t["tris"], tri_capsule=t["tri_capsule"],
+                    node_tri_start=t["node_tri_start"], node_tri=t["node_tri"], S_start=t["S_start"], S_idx=t["S_idx"],
+                    S_w=t["S_w"], S0=m.scalars(S0), aspect0=m.scalars(emax / S0), no_loops=m.ints(np.zeros(1, np.int64)),
+                    n_node=m.zeros(T.vec3, e.n_nodes), nonfinite=m.zeros(wp.int32, nc), hf=m.zeros(m.scalar, (nc, 3)),
+                    nyq=m.zeros(m.scalar, nc))
 
     def measure(self, x, t: float | None = None) -> dict:
         A, m = self.arr, self.model.arrays
@@ -122,6 +151,14 @@ class HealthMonitor:
         out = dict(nonfinite=A["nonfinite"].numpy(), min_area=hf[:, 0], min_cos=hf[:, 1], aspect_growth=hf[:, 2],
                    sawtooth=A["nyq"].numpy().astype(np.float64),
                    volume=A["vol"].numpy().astype(np.float64) / self.V0)
+        F = self.refined
+        if F is not None:
+            mk.launch_sparse_apply(F["k"], x, F["S_start"], F["S_idx"], F["S_w"], F["x"])
+            hk.launch_health(self.k, F["x"], F["tris"], F["tri_capsule"], F["S0"], F["aspect0"], F["node_tri_start"],
+                             F["node_tri"], F["no_loops"], F["no_loops"], F["no_loops"], F["n_node"], F["nonfinite"],
+                             F["hf"], F["nyq"])
+            hr = F["hf"].numpy().astype(np.float64)
+            out.update(min_area_refined=hr[:, 0], min_cos_refined=hr[:, 1])
         if self.gaps is not None:
             out.update(self.gaps.measure(x, t))
         self.last = out
@@ -140,6 +177,12 @@ class HealthMonitor:
             i = int(np.argmin(np.minimum(h["min_cos"], h["min_area"])))
             raise StopRun(f"an element folded or collapsed{cap(i)} (area ratio {h['min_area'][i]:.3g}, "
                           f"normal cosine {h['min_cos'][i]:.3g})",
+                          f"use a smaller time.dt or {finer(i)}", "fold")
+        if "min_area_refined" in h and (np.any(h["min_cos_refined"] < 0.0) or np.any(h["min_area_refined"] < cfg.min_area)):
+            i = int(np.argmin(np.minimum(h["min_cos_refined"], h["min_area_refined"])))
+            raise StopRun(f"an element of the refined membrane folded or collapsed{cap(i)} (area ratio "
+                          f"{h['min_area_refined'][i]:.3g}, normal cosine {h['min_cos_refined'][i]:.3g}; the grid's own "
+                          f"triangles: {h['min_area'][i]:.3g}, {h['min_cos'][i]:.3g})",
                           f"use a smaller time.dt or {finer(i)}", "fold")
         lim = math.cos(math.radians(cfg.normal_angle))
         if np.any(h["min_cos"] < lim) or np.any(h["aspect_growth"] > cfg.aspect_growth):

@@ -67,6 +67,10 @@ DATASETS = {
     ("diagnostics", "min_normal_cos"): ("1", "smallest cosine between a triangle's normal and its nodes' "
                                         "normals (< 0: folded)", _FC),
     ("diagnostics", "aspect_growth"): ("1", "largest growth of a triangle's aspect ratio", _FC),
+    ("diagnostics", "min_area_ratio_refined"): ("1", "energy forces on a refined membrane: smallest area / unstressed "
+                                                "area of the refined triangles the energy is summed over", _FC),
+    ("diagnostics", "min_normal_cos_refined"): ("1", "energy forces on a refined membrane: min_normal_cos of the refined "
+                                                "triangles", _FC),
     ("diagnostics", "T_max"): ("mu k a", "largest principal tension", _FC),
     ("diagnostics", "gap"): ("a", "several capsules: the smallest distance from a capsule's nodes to another capsule's "
                              "surface", _FC),

@@ -138,7 +138,7 @@ class Simulation:
         if self.scene.checks.max_deformation < 1.0:  # the scene's own elongation limit
             self.frame_checks.append(deformation_limit(self.scene.checks.max_deformation, "checks.max_deformation"))
         self.analyses = an.analyses_for(self)
-        self.monitor = health.HealthMonitor(model) if checks is None else None
+        self.monitor = health.HealthMonitor(model, self.velocity.forces) if checks is None else None
         self.compression = health.Compression(self) if hasattr(self.velocity.forces, "energy") else None
         self._checked_step = -1
         self.dt_history = []
@@ -180,6 +180,8 @@ class Simulation:
             h = self.monitor.last if self._checked_step == st.step else self.monitor.measure(st.x, st.t)
             d.update({"min_area_ratio": h["min_area"], "min_normal_cos": h["min_cos"],
                       "aspect_growth": h["aspect_growth"]})
+            if "min_area_refined" in h:
+                d.update({"min_area_ratio_refined": h["min_area_refined"], "min_normal_cos_refined": h["min_cos_refined"]})
             if "gap" in h:
                 d["gap"] = h["gap"]
         if self.compression is not None:
@@ -384,7 +386,9 @@ class Simulation:
         """The stop of a collapsed adaptive step, with the membrane's most compressed element named (energy
         forces): a shape whose element is squeezed to a sliver in one direction has a rate that grows as its
         height shrinks (latlong 48x24, neo-Hookean G = 5, kt 2.93: a pole-ring triangle at stretches 3.0 and
-        0.0023, the velocity's sensitivity ~1e4 k there), which no step resolves, fixed or adaptive."""
+        0.0023, the velocity's sensitivity ~1e4 k there), which no step resolves, fixed or adaptive. (That run now
+        stops at its last accepted step, on the health check of the refined triangles; this stop is for what it
+        does not catch.)"""
         reason = f"the adaptive time step collapsed to {h:.3g}"
         advice = "check the scene (a stiffer membrane needs a finer time resolution), or use a fixed time.dt"
         if self.compression is not None:
