@@ -120,9 +120,15 @@ def main(argv=None):
             rows.append(row)
             print(row, flush=True)
     write_csv(out / "ewald_cost.csv", rows)
-    nthr = pool.n if pool is not None else 1
-    lines = [f"# Periodic Stokeslet by Ewald sums: cost and error against N ({dev}, fp64, {a.density:g} sources per a^3"
-             + (f", {nthr} CPU threads" if not wp.get_device(dev).is_cuda else "") + ")", "",
+    threads_used = None if wp.get_device(dev).is_cuda else (pool.n if pool is not None else 1)
+    write_report(out / "ewald_cost.md", rows, str(dev), a.density, threads_used, fouriers)
+
+
+def write_report(path: Path, rows: list, dev: str, density: float, nthr, fouriers):
+    """ewald_cost.md from the rows (one per N, tolerance and Fourier part), with the growth exponents; nthr: the
+    CPU threads of a CPU run (None on a GPU)."""
+    lines = [f"# Periodic Stokeslet by Ewald sums: cost and error against N ({dev}, fp64, {density:g} sources per a^3"
+             + (f", {nthr} CPU threads" if nthr is not None else "") + ")", "",
              "| N | box (a) | tol | Fourier part | rc | modes (FINUFFT) or grid (spectral) | pairs / target | error | real ms "
              "| Fourier ms | Ewald ms | all-pairs ms |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
@@ -142,7 +148,7 @@ def main(argv=None):
     if len(ap_rows) > 1:
         slope = np.polyfit(np.log([r["N"] for r in ap_rows]), np.log([r["t_all_pairs_ms"] for r in ap_rows]), 1)[0]
         lines.append(f"Growth exponent of the all-pairs kernel: {slope:.2f}.")
-    (out / "ewald_cost.md").write_text("\n".join(lines) + "\n")
+    path.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 

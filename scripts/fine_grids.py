@@ -146,7 +146,12 @@ def main(argv=None):
     cases = CASES if a.cases == "all" else a.cases.split(",")
     rows = [run_case(c, ms, a.t_end, a.device, out) for c in cases for ms in a.meshes.split(",")]
     write_csv(out / "fine_grids.csv", rows)
-    md = [f"# Fine grids ({a.device}, dt = auto, to kt = {a.t_end:g})", "",
+    write_md(out / "fine_grids.md", rows, f"# Fine grids ({a.device}, dt = auto, to kt = {a.t_end:g})")
+
+
+def write_md(path: Path, rows: list, title: str):
+    """The table of run_case rows (fine_grids.md)."""
+    md = [title, "",
           "| case | mesh | nodes | status | kt | D_inf | theta_inf / pi | compressed area | roughness, last 2 kt | "
           "T_min, last 2 kt | steps | wall s | worst element: polar angle from z / from the grid's poles (deg) | "
           "its T_min | reason |",
@@ -157,7 +162,7 @@ def main(argv=None):
         md.append(f"| {r['case']} | {r['mesh']} | {r['nodes']} | {r['status']} | {r['t']:.2f} | {r['D_inf']:.4f} | "
                   f"{r['theta_inf']:.4f} | {r['compressed_area']:.2f} | {r['sawtooth_late']:.2g} | {r['T_min_late']:.3g} | "
                   f"{r['steps']} | {r['wall_s']:.0f} | {worst} | {tmin} | {r['reason']} |")
-    (out / "fine_grids.md").write_text("\n".join(md) + "\n")
+    path.write_text("\n".join(md) + "\n")
     print("\n".join(md))
 
 

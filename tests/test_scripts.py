@@ -298,3 +298,25 @@ def test_a_kept_run_file_with_an_older_trace_is_named(tmp_path, capsys):
         del f.attrs["trace_resample"]
     fine_grids.main(["--cases", "neo-hookean:0.1", "--meshes", "geodesic:1", "--t-end", "0.1", "--out", str(tmp_path)])
     assert "older resampling" in capsys.readouterr().out
+
+
+def test_geodesic_ladder_script(tmp_path):
+    """scripts/geodesic_ladder.py: a ladder halving its differences (r = 0.5) extrapolates to its limit (0.38),
+    one whose differences grow reads "not converging", a later table's row replaces an earlier one, and a
+    level that stopped ends the ladder."""
+    import geodesic_ladder
+
+    head = "case,mesh,status,D_inf,theta_inf,D_spread,compressed_area,T_min_late\n"
+    a = tmp_path / "a.csv"
+    b = tmp_path / "b.csv"
+    rows = [("good", s, "completed", D) for s, D in zip((2, 3, 4, 5), (0.40, 0.39, 0.385, 0.3825))]
+    rows += [("wrinkles", s, "completed", D) for s, D in zip((2, 3, 4), (0.30, 0.299, 0.296))]
+    rows += [("good", 6, "stopped", 0.1)]
+    a.write_text(head + "".join(f"{c},geodesic:{s},{st},{D},0.13,1e-6,0.3,-0.1\n" for c, s, st, D in rows))
+    b.write_text(head + "wrinkles,geodesic:4,completed,0.290,0.14,1e-6,0.6,-0.8\n")
+    geodesic_ladder.main(["--tables", f"{a},{b}", "--out", str(tmp_path / "l.md")])
+    text = (tmp_path / "l.md").read_text()
+    good = next(line for line in text.splitlines() if line.startswith("| good"))
+    assert "s = 2-5" in good and "0.38000 ± 2.5e-03" in good and "| 0.50 |" in good
+    bad = next(line for line in text.splitlines() if line.startswith("| wrinkles"))
+    assert "not converging" in bad and "0.29000" in bad and "0.1400 ± 1e-02" in bad

@@ -198,6 +198,8 @@ def test_every_force_scheme_has_its_step_constants():
             assert 0 < f.c_rest[mesh] <= f.c_rho[mesh] and f.c_shear[mesh] >= 0, (name, mesh)
     for (forces, law), c in stepper.SHEARED_C.items():  # the laws' own terms: every family of their scheme
         assert forces in FORCES.names() and law in laws.LAWS and set(c) == set(FORCES.get(forces).c_rho)
+    for key, c in stepper.SHEARED_SQRT.items():  # the sqrt(stiffness) form: only beside a linear term of its own
+        assert key in stepper.SHEARED_C and set(c) == set(stepper.SHEARED_C[key]) and all(v > 0 for v in c.values())
 
 
 def _sheared_margins(keys, G, kt, tol=1e-4):
@@ -220,7 +222,8 @@ def _sheared_margins(keys, G, kt, tol=1e-4):
     from warpcapsule.components import FORCES
 
     table = stepper.SHEARED_C.get((mb.forces, mb.law), FORCES.get(mb.forces).c_shear)
-    with mock.patch.dict(table, {c.mesh: 0.5 * table[c.mesh]}):
+    sqrt = stepper.SHEARED_SQRT.get((mb.forces, mb.law), {c.mesh: float("inf")})
+    with mock.patch.dict(table, {c.mesh: 0.5 * table[c.mesh]}), mock.patch.dict(sqrt, {c.mesh: 0.5 * sqrt[c.mesh]}):
         half = stepper.scene_dt_limit(m.scene)
     return est * rho / 2.0, rest * rho / 2.0, half * rho / 2.0
 
@@ -229,7 +232,9 @@ SHEARED = {"geodesic-2-G2-kt1.5": ({"capsule.mesh": "geodesic", "capsule.subdivi
            "geodesic-3-G1-kt1": ({"capsule.mesh": "geodesic", "capsule.subdivisions": 3}, 1.0, 1.0, True),
            "latlong-24x12-G5-kt3": ({"capsule.grid": [24, 12]}, 5.0, 3.0, True),
            "skalak-C1-geodesic-2-G1-kt3": ({"capsule.mesh": "geodesic", "capsule.subdivisions": 2,
-                                            "membrane.law": "skalak", "membrane.C": 1.0}, 1.0, 3.0, True)}
+                                            "membrane.law": "skalak", "membrane.C": 1.0}, 1.0, 3.0, True),
+           "skalak-C50-geodesic-2-G1-kt3": ({"capsule.mesh": "geodesic", "capsule.subdivisions": 2,
+                                             "membrane.law": "skalak", "membrane.C": 50.0}, 1.0, 3.0, True)}
 SHEARED_FINE = {"geodesic-4-G1-kt1": ({"capsule.mesh": "geodesic", "capsule.subdivisions": 4}, 1.0, 1.0),
                 "latlong-32x16-G5-kt3": ({"capsule.grid": [32, 16]}, 5.0, 3.0)}
 
@@ -244,7 +249,8 @@ def test_the_step_estimate_stays_within_the_sheared_shapes_limit(keys, G, kt, ne
     (0.580, 0.818, 0.797, 0.749 measured); the rest form's margin above 1.1 shows each case tests the term,
     and each needs most of its c_shear (latlong 24x12 at G = 5, kt 3: >= 0.063 of 0.10; geodesic s = 3 at
     G = 1: >= 0.37 of 0.55; Skalak on s = 2: >= 0.97 of 1.45, above the neo-Hookean 0.55): with half of it
-    their margin is above 1."""
+    their margin is above 1. Skalak at C = 50 (stiffness 25.5), whose excess grows as sqrt(stiffness)
+    (stepper.SHEARED_SQRT): rest form 1.171, today 0.802, with half the term 1.051 (the linear form's 0.26)."""
     today, rest_form, half = _sheared_margins(keys, G, kt)
     assert today <= 1.0 and rest_form > 1.1, (today, rest_form)
     assert half > 1.0 if needs_most else half <= 1.0, half

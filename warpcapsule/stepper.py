@@ -12,6 +12,7 @@ steps many times. Tests loop over the registry. The seed used Euler's method (§
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from types import SimpleNamespace
@@ -158,7 +159,14 @@ REAL_AXIS_LIMIT = {"euler": 2.0, "rk2": 2.0, "rk3": 2.5127, "rk4": 2.7853, "rk23
 # (0.67, 0.52), so scaling by the stiffness covers it. Measured at G >= 0.5: below, down to the crossover
 # (c_rho - c_rest) / c_shear = 0.097 (geodesic), 0.007 (latlong), it is an extrapolation that shortens the step.
 # Keyed by (forces, law): Skalak on the seed's scheme keeps that scheme's (unmeasured for that pairing).
+# Stiffer Skalak membranes (C = 50, 200, 1000: docs/stability/sheared_radius/transient/skalak-C50, -C200, -C1000)
+# need less than the stiffness times that: the excess grows as about sqrt(stiffness) (the area term hardens
+# less as C holds the area), per sqrt(stiffness) up to 1.37, 1.58, 1.89, 1.52, 0.53 (geodesic s = 2-4; C = 1, 10,
+# 50, 200, 1000) and 1.21, 1.21, 1.59, 1.40, 0.33 (latlong 16x8-32x16), rising by 0.26, 0.13 a geodesic level
+# (s = 2-4, C = 50). So the term is min(SHEARED_C s, SHEARED_SQRT sqrt(s)): unchanged at C = 1 (s = 1), 1.3-9
+# times the linear form's step at C = 10-1000 and G = 0.5-5, with every measured margin at most 0.948.
 SHEARED_C = {("energy", "skalak"): {"latlong": 1.4, "geodesic": 1.45}}
+SHEARED_SQRT = {("energy", "skalak"): {"latlong": 1.8, "geodesic": 2.1}}
 
 
 def min_spacing(N: int, M: int, aspect: float = 1.0) -> float:
@@ -206,7 +214,11 @@ def dt_limit(h_min: float, G: float, forces: str = "energy", integrator: str = "
     # (sheared = False: the rest form alone, for comparisons)
     rho = scheme.c_rho[mesh] * stiffness / G
     if sheared:
-        rho = max(rho, stiffness * (scheme.c_rest[mesh] / G + SHEARED_C.get((forces, law), scheme.c_shear)[mesh]))
+        key = (forces, law)
+        excess = SHEARED_C.get(key, scheme.c_shear)[mesh] * stiffness
+        if key in SHEARED_SQRT:  # the excess grows as sqrt(stiffness) once the stiffness is past about 2
+            excess = min(excess, SHEARED_SQRT[key][mesh] * math.sqrt(stiffness))
+        rho = max(rho, stiffness * scheme.c_rest[mesh] / G + excess)
     rho /= h_min
     if bending > 0:  # the bending modes: rho_b = c_b kappa / (mu h_min^3), kappa = beta / G (components/bending.py)
         from .components.bending import Bending
