@@ -16,7 +16,8 @@ B. Whole RK2 steps (membrane forces, load density, sources, all-pairs, near-sing
    volume constraint, advection) in steps per second for grids 16x8 to 256x128, eagerly and replayed
    as a CUDA graph.
 C. The components of one velocity evaluation of a suspension (K capsules of NxM on a cubic lattice
-   whose neighbours are --gap apart, so the near field between capsules has work): membrane forces,
+   whose neighbours are 0.3 a apart; the near-pairs column says whether the near field between capsules
+   had corrections to make or only its search): membrane forces,
    far field, each capsule's near field, the near field between capsules, the volume constraint,
    in ms and as a share of the evaluation; --cases-c 1x128x64,... gives one capsule's breakdown (issue 21).
 Writes benchmark.md (and .csv) into --out.
@@ -261,7 +262,7 @@ def part_b(device, grids, precisions, rows, steps=30, graphs=None):
 def part_c(device, cases, rows, gap=0.3, reps=5):
     """Per-component time of one velocity evaluation for K capsules on a lattice."""
     for K, (N, M) in cases:
-        side = int(round(K ** (1.0 / 3.0)))
+        side = math.ceil(K ** (1.0 / 3.0) - 1e-9)  # the smallest cube holding K (K = 2: 2 per side, the first 2 kept)
         spacing = 2.0 + gap
         centers = [[(i - (side - 1) / 2) * spacing, (j - (side - 1) / 2) * spacing, (k - (side - 1) / 2) * spacing]
                    for i in range(side) for j in range(side) for k in range(side)][:K]

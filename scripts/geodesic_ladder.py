@@ -6,7 +6,7 @@ ratio of the last two differences, and a Richardson value with its error bar, pe
 
 A later table's row of the same case and mesh replaces an earlier one. Levels are taken from s = 2 up while
 they are consecutive and completed. D_inf: D_s + d_s r / (1 - r) with d_s the last difference and r = d_s / d_(s-1),
-where 0 < r < 1, its bar the larger of that correction and half the finest level's late swing (D_spread);
+where |r| < 1, its bar the larger of that correction and half the finest level's late swing (D_spread);
 "not converging" where the differences do not shrink (a membrane that wrinkles at the grid scale). theta_inf:
 the finest level's, with the last change (at least 1e-4) as its bar.
 """
@@ -24,7 +24,8 @@ def read_tables(paths):
     rows, order = {}, []
     for p in paths:
         for r in csv.DictReader(open(p)):
-            r = {k: (float(v) if k in FLOATS and v not in ("", None) else v) for k, v in r.items()}
+            r = {k: (float(v) if v not in ("", None) else (0.0 if k == "D_spread" else float("nan")))
+                 if k in FLOATS else v for k, v in r.items()}
             if r["case"] not in order:
                 order.append(r["case"])
             rows[(r["case"], r["mesh"])] = r
@@ -49,7 +50,7 @@ def summarise(lv):
     if len(d) >= 2 and d[-2] != 0:
         r = d[-1] / d[-2]
         out["r"] = r
-        if 0 < r < 1:
+        if -1 < r < 1:  # shrinking differences, of one sign or alternating (the geometric series' sum either way)
             corr = d[-1] * r / (1 - r)
             out["D_rich"] = D[-1] + corr
             out["D_bar"] = max(abs(corr), 0.5 * lv[-1][1]["D_spread"])
@@ -76,7 +77,7 @@ def main(argv=None):
         fin = lv[-1][1]
         val = f"{s['D_rich']:.5f} ± {s['D_bar']:.1e}" if s["D_rich"] is not None else "not converging"
         md.append(f"| {case} | s = {s['levels'][0]}-{s['levels'][-1]} | {', '.join('%.5f' % x for x in s['D'])} | "
-                  f"{', '.join('%+.1e' % x for x in s['d'])} | {s['r']:.2f} | {val} | "
+                  f"{', '.join('%+.1e' % x for x in s['d'])} | {'-' if s['r'] is None else '%.2f' % s['r']} | {val} | "
                   f"{', '.join('%.4f' % x for x in s['theta'])} | {s['theta'][-1]:.4f} ± {s['theta_bar']:.0e} | "
                   f"{fin['compressed_area']:.2f} | {fin['T_min_late']:.3g} |")
     Path(a.out).write_text("\n".join(md) + "\n")

@@ -316,3 +316,12 @@ def test_a_collapsed_refined_triangle_stops_the_run(grid):
     for keys in ({"capsule.grid": grid, "numerics.membrane_refine": 0}, {"capsule.mesh": "geodesic"}):
         plain = simulation.Simulation(make_model(**keys))
         assert plain.monitor.refined is None and "min_area_refined" not in plain.monitor.measure(plain.state.x)
+
+
+def test_a_fold_stop_names_a_failing_capsule():
+    """The capsule a fold/collapse stop names fails the test: a healthy capsule with a small (positive) normal
+    cosine is not named for another's collapse; among collapses the smallest area, else the deepest fold."""
+    cos, area = np.array([0.9, 0.003]), np.array([0.005, 0.5])
+    assert health._worst_failing(cos, area, 0.01) == 0
+    assert health._worst_failing(np.array([0.5, -0.2, -0.6]), np.array([0.5, 0.4, 0.3]), 0.01) == 2
+    assert health._worst_failing(np.array([-0.5, 0.9]), np.array([0.5, 0.002]), 0.01) == 1

@@ -302,8 +302,9 @@ def test_a_kept_run_file_with_an_older_trace_is_named(tmp_path, capsys):
 
 def test_geodesic_ladder_script(tmp_path):
     """scripts/geodesic_ladder.py: a ladder halving its differences (r = 0.5) extrapolates to its limit (0.38),
-    one whose differences grow reads "not converging", a later table's row replaces an earlier one, and a
-    level that stopped ends the ladder."""
+    one whose differences grow reads "not converging", one whose differences alternate in sign and shrink
+    converges, a later table's row replaces an earlier one, a level that stopped ends the ladder, and an empty
+    late-swing cell or a zero difference is read."""
     import geodesic_ladder
 
     head = "case,mesh,status,D_inf,theta_inf,D_spread,compressed_area,T_min_late\n"
@@ -312,6 +313,7 @@ def test_geodesic_ladder_script(tmp_path):
     rows = [("good", s, "completed", D) for s, D in zip((2, 3, 4, 5), (0.40, 0.39, 0.385, 0.3825))]
     rows += [("wrinkles", s, "completed", D) for s, D in zip((2, 3, 4), (0.30, 0.299, 0.296))]
     rows += [("good", 6, "stopped", 0.1)]
+    rows += [("alternating", s, "completed", D) for s, D in zip((2, 3, 4, 5), (0.40, 0.38, 0.39, 0.385))]
     a.write_text(head + "".join(f"{c},geodesic:{s},{st},{D},0.13,1e-6,0.3,-0.1\n" for c, s, st, D in rows))
     b.write_text(head + "wrinkles,geodesic:4,completed,0.290,0.14,1e-6,0.6,-0.8\n")
     geodesic_ladder.main(["--tables", f"{a},{b}", "--out", str(tmp_path / "l.md")])
@@ -320,3 +322,8 @@ def test_geodesic_ladder_script(tmp_path):
     assert "s = 2-5" in good and "0.38000 ± 2.5e-03" in good and "| 0.50 |" in good
     bad = next(line for line in text.splitlines() if line.startswith("| wrinkles"))
     assert "not converging" in bad and "0.29000" in bad and "0.1400 ± 1e-02" in bad
+    alt = next(line for line in text.splitlines() if line.startswith("| alternating"))  # r = -0.5: 0.385 + 0.005 / 3
+    assert "| -0.50 |" in alt and "0.38667 ± 1.7e-03" in alt
+    (tmp_path / "c.csv").write_text(head + "".join(f"flat,geodesic:{s},completed,0.3,0.1,,0.3,-0.1\n" for s in (2, 3, 4)))
+    geodesic_ladder.main(["--tables", str(tmp_path / "c.csv"), "--out", str(tmp_path / "f.md")])  # empty swing, d = 0
+    assert "| flat | s = 2-4 |" in (tmp_path / "f.md").read_text()

@@ -232,9 +232,7 @@ SHEARED = {"geodesic-2-G2-kt1.5": ({"capsule.mesh": "geodesic", "capsule.subdivi
            "geodesic-3-G1-kt1": ({"capsule.mesh": "geodesic", "capsule.subdivisions": 3}, 1.0, 1.0, True),
            "latlong-24x12-G5-kt3": ({"capsule.grid": [24, 12]}, 5.0, 3.0, True),
            "skalak-C1-geodesic-2-G1-kt3": ({"capsule.mesh": "geodesic", "capsule.subdivisions": 2,
-                                            "membrane.law": "skalak", "membrane.C": 1.0}, 1.0, 3.0, True),
-           "skalak-C50-geodesic-2-G1-kt3": ({"capsule.mesh": "geodesic", "capsule.subdivisions": 2,
-                                             "membrane.law": "skalak", "membrane.C": 50.0}, 1.0, 3.0, True)}
+                                            "membrane.law": "skalak", "membrane.C": 1.0}, 1.0, 3.0, True)}
 SHEARED_FINE = {"geodesic-4-G1-kt1": ({"capsule.mesh": "geodesic", "capsule.subdivisions": 4}, 1.0, 1.0),
                 "latlong-32x16-G5-kt3": ({"capsule.grid": [32, 16]}, 5.0, 3.0)}
 
@@ -246,14 +244,28 @@ def test_the_step_estimate_stays_within_the_sheared_shapes_limit(keys, G, kt, ne
     1.508, 1.376 and 1.706 times these shapes' RK2 limits (docs/stability/sheared_radius/transient/sheared_stiffness.md;
     up to 3.14 on geodesic s = 4 at G = 5), and for Skalak's law (C = 1), which hardens under stretch, 2.385
     at kt 3 (transient/skalak-C1/; up to 5.9). The estimate's term c_shear / h_min keeps it below them
-    (0.580, 0.818, 0.797, 0.749 measured); the rest form's margin above 1.1 shows each case tests the term,
+    (0.580, 0.818, 0.797, 0.695 measured); the rest form's margin above 1.1 shows each case tests the term,
     and each needs most of its c_shear (latlong 24x12 at G = 5, kt 3: >= 0.063 of 0.10; geodesic s = 3 at
-    G = 1: >= 0.37 of 0.55; Skalak on s = 2: >= 0.97 of 1.45, above the neo-Hookean 0.55): with half of it
-    their margin is above 1. Skalak at C = 50 (stiffness 25.5), whose excess grows as sqrt(stiffness)
-    (stepper.SHEARED_SQRT): rest form 1.171, today 0.802, with half the term 1.051 (the linear form's 0.26)."""
+    G = 1: >= 0.37 of 0.55; Skalak on s = 2: >= 0.97 of 1.6, above the neo-Hookean 0.55): with half of it
+    their margin is above 1."""
     today, rest_form, half = _sheared_margins(keys, G, kt)
     assert today <= 1.0 and rest_form > 1.1, (today, rest_form)
     assert half > 1.0 if needs_most else half <= 1.0, half
+
+
+def test_a_stiff_skalak_membrane_gets_the_longer_step_it_can_take():
+    """Skalak at C = 50 (stiffness 25.5; geodesic s = 2, G = 1, kt 3): the rest form is unsafe (margin 1.171);
+    the sheared term scaled by the stiffness gave a step 0.368 of the shape's limit; its sqrt(stiffness) form
+    (stepper.SHEARED_SQRT) gives 0.735 (measured), still below 1."""
+    from unittest import mock
+
+    from warpcapsule import stepper
+
+    keys = {"capsule.mesh": "geodesic", "capsule.subdivisions": 2, "membrane.law": "skalak", "membrane.C": 50.0}
+    today, rest_form, _ = _sheared_margins(keys, 1.0, 3.0)
+    with mock.patch.dict(stepper.SHEARED_SQRT, clear=True):
+        linear, _, _ = _sheared_margins(keys, 1.0, 3.0)
+    assert rest_form > 1.1 and today <= 0.95 and linear < 0.5 and today > 1.5 * linear, (rest_form, today, linear)
 
 
 @pytest.mark.slow

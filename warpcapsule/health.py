@@ -83,6 +83,15 @@ def umbrella_tables(model):
             model.zeros(model.scalar, mesh.n_nodes))
 
 
+def _worst_failing(cos, area, min_area) -> int:
+    """The capsule a fold/collapse stop names: among those failing (cos < 0 or area < min_area), the one with
+    the smallest area ratio (a fold before a collapse where only folds fail)."""
+    fail = (cos < 0.0) | (area < min_area)
+    idx = np.flatnonzero(fail)
+    key = np.where(area[idx] < min_area, area[idx], 1.0 + cos[idx])  # collapses first, then the deepest fold
+    return int(idx[np.argmin(key)])
+
+
 class HealthMonitor:
     def __init__(self, model, forces=None):
         """forces: the run's membrane-force component; with the energy forces on a refined membrane
@@ -121,15 +130,20 @@ class HealthMonitor:
         numerics.membrane_refine = 1), or None. Their nodes are interpolated from the grid's (x_fine = S x),
         so a refined triangle can collapse while the grid's own triangles look healthy: latlong 48x24,
         neo-Hookean G = 5, kt 2.93, a refined pole-ring triangle at principal stretches 3.0 and 0.0023
-        (area ratio 0.007) while every grid triangle kept 0.41 of its area or more."""
+        (area ratio 0.007) while every grid triangle kept 0.41 of its area or more. At rest the refined normals
+        agree better than the grid's (smallest cosine 0.54-0.87 against 0.32-0.62 on 8x4-16x8 spheroids of
+        aspect 0.2 and 5 and the Evans-Fung shape), so the absolute fold test (cosine < 0) is no tighter there.
+        The rest areas are computed in fp64 on the host."""
         if forces is None or not getattr(forces, "refined", False):
             return None
         m, T, t, e = self.model, self.model.types, forces.tables, forces.energy
         if e.n_nodes == m.n_nodes and np.array_equal(e.tris_host, m.mesh.triangles):
             return None  # the energy's triangles are the grid's own (geodesic meshes): checked already
         xf = m.zeros(T.vec3, e.n_nodes)
-        mk.launch_sparse_apply(mk.build(m.scalar), m.vectors(self.model.mesh.X), t["S_start"], t["S_idx"], t["S_w"], xf)
-        Xf, tris = xf.numpy().astype(np.float64), e.tris_host
+        start, idx, w = (t[k].numpy() for k in ("S_start", "S_idx", "S_w"))
+        Xf = np.zeros((e.n_nodes, 3))  # x_fine = S X in fp64 on the host (the device copy is fp32 in fp32 models)
+        np.add.at(Xf, np.repeat(np.arange(e.n_nodes), np.diff(start)), w.astype(np.float64)[:, None] * self.model.mesh.X[idx])
+        tris = e.tris_host
         S0 = triangle_areas(Xf, tris)
         d = [Xf[tris[:, (k + 1) % 3]] - Xf[tris[:, k]] for k in range(3)]
         emax = np.max([np.sum(v * v, 1) for v in d], axis=0)
@@ -174,12 +188,12 @@ class HealthMonitor:
             i = int(np.argmax(h["nonfinite"] > 0))
             raise StopRun(f"non-finite node positions{cap(i)}", 'use a smaller time.dt, or dt = "auto"', "nonfinite")
         if np.any(h["min_cos"] < 0.0) or np.any(h["min_area"] < cfg.min_area):
-            i = int(np.argmin(np.minimum(h["min_cos"], h["min_area"])))
+            i = _worst_failing(h["min_cos"], h["min_area"], cfg.min_area)
             raise StopRun(f"an element folded or collapsed{cap(i)} (area ratio {h['min_area'][i]:.3g}, "
                           f"normal cosine {h['min_cos'][i]:.3g})",
                           f"use a smaller time.dt or {finer(i)}", "fold")
         if "min_area_refined" in h and (np.any(h["min_cos_refined"] < 0.0) or np.any(h["min_area_refined"] < cfg.min_area)):
-            i = int(np.argmin(np.minimum(h["min_cos_refined"], h["min_area_refined"])))
+            i = _worst_failing(h["min_cos_refined"], h["min_area_refined"], cfg.min_area)
             raise StopRun(f"an element of the refined membrane folded or collapsed{cap(i)} (area ratio "
                           f"{h['min_area_refined'][i]:.3g}, normal cosine {h['min_cos_refined'][i]:.3g}; the grid's own "
                           f"triangles: {h['min_area'][i]:.3g}, {h['min_cos'][i]:.3g})",

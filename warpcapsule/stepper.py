@@ -154,19 +154,24 @@ REAL_AXIS_LIMIT = {"euler": 2.0, "rk2": 2.0, "rk3": 2.5127, "rk4": 2.7853, "rk23
 # the energy forces; the seed's law, there and on the seed's scheme, stays under it): Skalak's law hardens under
 # stretch and its sheared shapes stay stiff through the steady state. Measured with C = 1 and 10
 # (scripts/sheared_stiffness.py --law skalak; docs/stability/sheared_radius/transient/skalak-C1, -C10) on
-# geodesic s = 2, 3 and latlong 16x8, 24x12 at G = 0.5-5, kt 0.5-4: per unit of stiffness the excess needed up to
-# 1.37 (geodesic, C = 1, G = 0.5, kt 4) and 1.21 (latlong 24x12, C = 1, G = 0.5, kt 3); C = 10 needs less
-# (0.67, 0.52), so scaling by the stiffness covers it. Measured at G >= 0.5: below, down to the crossover
-# (c_rho - c_rest) / c_shear = 0.097 (geodesic), 0.007 (latlong), it is an extrapolation that shortens the step.
+# geodesic s = 2, 3 and latlong 16x8, 24x12 at G = 0.5-5, kt 0.5-4, and geodesic s = 4 at C = 1, G = 0.5: per unit of
+# stiffness the excess needed up to 1.25, 1.37, 1.46 (geodesic s = 2, 3, 4; C = 1, G = 0.5, kt 4) and 1.09, 1.21
+# (latlong 16x8, 24x12, kt 3), rising with the mesh by 0.12 and 0.09 a level, so 1.6 and 1.5 cover two levels
+# more by that rise (an extrapolation); C = 10 needs less (0.67, 0.52). Measured at G >= 0.5: below, down to the
+# crossover (c_rho - c_rest) / c_shear = 0.088 (geodesic), 0.007 (latlong), it is an extrapolation that shortens
+# the step.
 # Keyed by (forces, law): Skalak on the seed's scheme keeps that scheme's (unmeasured for that pairing).
 # Stiffer Skalak membranes (C = 50, 200, 1000: docs/stability/sheared_radius/transient/skalak-C50, -C200, -C1000)
 # need less than the stiffness times that: the excess grows as about sqrt(stiffness) (the area term hardens
-# less as C holds the area), per sqrt(stiffness) up to 1.37, 1.58, 1.89, 1.52, 0.53 (geodesic s = 2-4; C = 1, 10,
-# 50, 200, 1000) and 1.21, 1.21, 1.59, 1.40, 0.33 (latlong 16x8-32x16), rising by 0.26, 0.13 a geodesic level
-# (s = 2-4, C = 50). So the term is min(SHEARED_C s, SHEARED_SQRT sqrt(s)): unchanged at C = 1 (s = 1), 1.3-9
-# times the linear form's step at C = 10-1000 and G = 0.5-5, with every measured margin at most 0.948.
-SHEARED_C = {("energy", "skalak"): {"latlong": 1.4, "geodesic": 1.45}}
-SHEARED_SQRT = {("energy", "skalak"): {"latlong": 1.8, "geodesic": 2.1}}
+# less as C holds the area). Per sqrt(stiffness), the excess that puts the margin at 0.95: up to 1.46, 1.58, 2.00,
+# 1.57, 0.53 on geodesic meshes at C = 1, 10, 50, 200, 1000 and 1.21, 1.21, 1.79, 1.45, 0.33 on latlong ones; at
+# C = 50 it rises with the mesh, 1.51, 1.76, 2.00 on geodesic s = 2, 3, 4 and 1.00, 1.52, 1.79 on latlong 16x8,
+# 24x12, 32x16, by about 0.25 a level, so SHEARED_SQRT is set for two levels more by that rise (s = 6, latlong
+# 64x32), not measured there. The term is min(SHEARED_C s, SHEARED_SQRT sqrt(s)): SHEARED_C's at C = 1 (s = 1),
+# and where the cap binds 1.2-1.5 times the linear form's step at C = 10, 1.7-3.0 at C = 50, 2.0-5.1 at C = 200,
+# 2.0-8.3 at C = 1000 (G = 0.5-5); the largest measured margins 0.90, 0.76, 0.90, 0.89, 0.83 at C = 1-1000.
+SHEARED_C = {("energy", "skalak"): {"latlong": 1.5, "geodesic": 1.6}}
+SHEARED_SQRT = {("energy", "skalak"): {"latlong": 2.1, "geodesic": 2.5}}
 
 
 def min_spacing(N: int, M: int, aspect: float = 1.0) -> float:
