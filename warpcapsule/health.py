@@ -83,6 +83,15 @@ def umbrella_tables(model):
             model.zeros(model.scalar, mesh.n_nodes))
 
 
+def _rest_shape(X, tris):
+    """Per triangle of positions X: its area S0 and aspect ratio (longest edge)^2 / S0, the references of the
+    area and aspect-growth tests."""
+    e1, e2 = X[tris[:, 1]] - X[tris[:, 0]], X[tris[:, 2]] - X[tris[:, 0]]
+    S0 = triangle_areas(X, tris)
+    emax = np.max([np.sum(e1 * e1, 1), np.sum((e2 - e1) ** 2, 1), np.sum(e2 * e2, 1)], axis=0)
+    return S0, emax / S0
+
+
 def _worst_failing(cos, area, min_area) -> int:
     """The capsule a fold/collapse stop names: among those failing (cos < 0 or area < min_area), the one with
     the smallest area ratio (a fold before a collapse where only folds fail)."""
@@ -101,22 +110,19 @@ class HealthMonitor:
         self.cfg = model.scene.checks
         mesh = model.mesh
         X = mesh.X
-        tris = mesh.triangles
-        e1, e2 = X[tris[:, 1]] - X[tris[:, 0]], X[tris[:, 2]] - X[tris[:, 0]]
-        S0 = triangle_areas(X, tris)
-        emax = np.max([np.sum(e1 * e1, 1), np.sum((e2 - e1) ** 2, 1), np.sum(e2 * e2, 1)], axis=0)
+        S0, aspect0 = _rest_shape(X, mesh.triangles)
         T, s, m = model.types, model.scalar, model
         self.k = hk.build(s)
         self.k_adv = advect.build(s)
         ls, ln, lc = loops(mesh)
         nc = mesh.n_capsules
-        self.arr = dict(S0=m.scalars(S0), aspect0=m.scalars(emax / S0), loop_start=m.ints(ls), loop_nodes=m.ints(ln),
+        self.arr = dict(S0=m.scalars(S0), aspect0=m.scalars(aspect0), loop_start=m.ints(ls), loop_nodes=m.ints(ln),
                         loop_capsule=m.ints(lc), n_node=m.zeros(T.vec3, model.n_nodes),
                         nonfinite=m.zeros(wp.int32, nc), hf=m.zeros(s, (nc, 3)), nyq=m.zeros(s, nc),
                         vol=m.zeros(s, nc))
         self.umbrella = umbrella_tables(model)
         self.refined = self._refined_tables(forces, nc)
-        self.V0 = dg.volume_area(X, tris, mesh.tri_weight, mesh.capsule_tri_start)[0]
+        self.V0 = dg.volume_area(X, mesh.triangles, mesh.tri_weight, mesh.capsule_tri_start)[0]
         self.last = {}
         # the advice for each capsule's mesh
         self.finer = ["a finer capsule.grid (or capsule.mesh = \"geodesic\", which has no poles)"
@@ -133,23 +139,18 @@ class HealthMonitor:
         (area ratio 0.007) while every grid triangle kept 0.41 of its area or more. At rest the refined normals
         agree better than the grid's (smallest cosine 0.54-0.87 against 0.32-0.62 on 8x4-16x8 spheroids of
         aspect 0.2 and 5 and the Evans-Fung shape), so the absolute fold test (cosine < 0) is no tighter there.
-        The rest areas are computed in fp64 on the host."""
+        The rest areas are fp64, from the host tables."""
         if forces is None or not getattr(forces, "refined", False):
             return None
         m, T, t, e = self.model, self.model.types, forces.tables, forces.energy
         if e.n_nodes == m.n_nodes and np.array_equal(e.tris_host, m.mesh.triangles):
             return None  # the energy's triangles are the grid's own (geodesic meshes): checked already
-        xf = m.zeros(T.vec3, e.n_nodes)
-        start, idx, w = (t[k].numpy() for k in ("S_start", "S_idx", "S_w"))
-        Xf = np.zeros((e.n_nodes, 3))  # x_fine = S X in fp64 on the host (the device copy is fp32 in fp32 models)
-        np.add.at(Xf, np.repeat(np.arange(e.n_nodes), np.diff(start)), w.astype(np.float64)[:, None] * self.model.mesh.X[idx])
-        tris = e.tris_host
-        S0 = triangle_areas(Xf, tris)
-        d = [Xf[tris[:, (k + 1) % 3]] - Xf[tris[:, k]] for k in range(3)]
-        emax = np.max([np.sum(v * v, 1) for v in d], axis=0)
-        return dict(k=mk.build(m.scalar), x=xf, tris=t["tris"], tri_capsule=t["tri_capsule"],
+        # the refined nodes of the grid's initial shape mesh.X: refined_membrane's unstressed ones (fp64, host) over
+        # the rest scale, as the grid's own checks measure against mesh.X
+        S0, aspect0 = _rest_shape(e.X_host / m.rest_scale, e.tris_host)
+        return dict(k=mk.build(m.scalar), x=m.zeros(T.vec3, e.n_nodes), tris=t["tris"], tri_capsule=t["tri_capsule"],
                     node_tri_start=t["node_tri_start"], node_tri=t["node_tri"], S_start=t["S_start"], S_idx=t["S_idx"],
-                    S_w=t["S_w"], S0=m.scalars(S0), aspect0=m.scalars(emax / S0), no_loops=m.ints(np.zeros(1, np.int64)),
+                    S_w=t["S_w"], S0=m.scalars(S0), aspect0=m.scalars(aspect0), no_loops=m.ints(np.zeros(1, np.int64)),
                     n_node=m.zeros(T.vec3, e.n_nodes), nonfinite=m.zeros(wp.int32, nc), hf=m.zeros(m.scalar, (nc, 3)),
                     nyq=m.zeros(m.scalar, nc))
 

@@ -386,9 +386,9 @@ class Simulation:
         """The stop of a collapsed adaptive step, with the membrane's most compressed element named (energy
         forces): a shape whose element is squeezed to a sliver in one direction has a rate that grows as its
         height shrinks (latlong 48x24, neo-Hookean G = 5, kt 2.93: a pole-ring triangle at stretches 3.0 and
-        0.0023, the velocity's sensitivity ~1e4 k there), which no step resolves, fixed or adaptive. (That run now
-        stops at its last accepted step, on the health check of the refined triangles; this stop is for what it
-        does not catch.)"""
+        0.0023, the velocity's sensitivity ~1e4 k there), which no step resolves, fixed or adaptive. (Its refined
+        triangle collapses within one step: the health check of the refined triangles catches it only where an
+        accepted step lands inside that step; this stop names the element otherwise.)"""
         reason = f"the adaptive time step collapsed to {h:.3g}"
         advice = "check the scene (a stiffer membrane needs a finer time resolution), or use a fixed time.dt"
         if self.compression is not None:

@@ -249,8 +249,8 @@ class EnergyForces(_Sources):
     F_b (n,) vec3 the bending part of F (components/bending.py, `self.bending`).
 
     `energy` describes the triangles the energy is summed over (the refined grid's, or the grid's own):
-    device tris, tri_ref, tri_det0, tri_capsule; host tris_host, tri_weight, tri_capsule_host, n_nodes and
-    coarse_to_fine (the fine node of every node)."""
+    device tris, tri_ref, tri_det0, tri_capsule; host tris_host, tri_weight, tri_capsule_host, n_nodes,
+    coarse_to_fine (the fine node of every node) and X_host (the unstressed positions of its nodes)."""
 
     kind = "membrane forces"
     name = "energy"
@@ -300,7 +300,7 @@ class EnergyForces(_Sources):
                                S_start=m.ints(f["S_start"]), S_idx=m.ints(f["S_idx"]), S_w=m.scalars(f["S_w"]),
                                ST_start=m.ints(f["ST_start"]), ST_idx=m.ints(f["ST_idx"]), ST_w=m.scalars(f["ST_w"]))
             host = dict(tris_host=f["triangles"], tri_weight=f["tri_weight"], tri_capsule_host=f["tri_capsule"],
-                        n_nodes=nf, coarse_to_fine=f["coarse_to_fine"])
+                        n_nodes=nf, coarse_to_fine=f["coarse_to_fine"], X_host=f["X"])
             self._zeros("x_fine", T.vec3, nf)
             self._zeros("F_fine", T.vec3, nf)
             self.passes = ("refine_nodes", "triangle_forces", "gather_node_forces", "restrict_forces")
@@ -309,7 +309,7 @@ class EnergyForces(_Sources):
             self.tables = dict(tris=A["tris"], tri_ref=m.vectors(ref, T.vec4), tri_det0=m.scalars(det0),
                                tri_capsule=A["tri_capsule"], node_tri_start=A["node_tri_start"], node_tri=A["node_tri"])
             host = dict(tris_host=mesh.triangles, tri_weight=mesh.tri_weight, tri_capsule_host=model.tri_capsule,
-                        n_nodes=n, coarse_to_fine=np.arange(n))
+                        n_nodes=n, coarse_to_fine=np.arange(n), X_host=model.X_rest)
             self.passes = ("triangle_forces", "gather_node_forces")
         t = self.tables
         self.energy = SimpleNamespace(tris=t["tris"], tri_ref=t["tri_ref"], tri_det0=t["tri_det0"],
