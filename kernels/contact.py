@@ -40,10 +40,10 @@ def build(scalar):
         """Image m of capsule b as the node q meets it: (t, bound, primary), t the lattice shift (the image is
         the capsule moved by t: query at q - t), bound a lower bound of q's distance to that image
         (|q - t - centre| - radius), primary whether it is q's own capsule unshifted (not another
-        capsule). Unbounded (n_img = 1): t = 0, bound 0, primary b == own. Periodic: image m of 27
-        about the lattice vector of b's centre nearest q."""
+        capsule). Unbounded (n_img = 1): t = 0, the bound about b's centre, primary b == own. Periodic:
+        image m of 27 about the lattice vector of b's centre nearest q."""
         if n_img == 1:
-            return vec3(scalar(0.0), scalar(0.0), scalar(0.0)), scalar(0.0), b == own
+            return vec3(scalar(0.0), scalar(0.0), scalar(0.0)), wp.length(q - cb) - rb, b == own
         s = (q - cb) * A_inv
         n = vec3(wp.round(s[0]) + scalar(m % 3 - 1), wp.round(s[1]) + scalar((m // 3) % 3 - 1),
                  wp.round(s[2]) + scalar(m // 9 - 1))
@@ -68,6 +68,28 @@ def build(scalar):
         i = wp.tid()
         c = node_capsule[i]
         wp.atomic_max(rad, c, wp.length(x[i] - cen[c]))
+
+    @wp.kernel(module="unique")
+    def tri_bounds(x: wp.array(dtype=vec3), tris: wp.array2d(dtype=int), tri_capsule: wp.array(dtype=int),
+                   lo: wp.array(dtype=wp.vec3f), hi: wp.array(dtype=wp.vec3f), hmax: wp.array(dtype=wp.float32)):
+        """fp32 boxes of the quadrature triangles, rounded outward (by 1e-6 (1 + |coordinate|), far above fp32's
+        6e-8 relative rounding), and each capsule's longest current edge (rounded up as much), the reach of
+        the queries between capsules."""
+        t = wp.tid()
+        x0 = x[tris[t, 0]]
+        x1 = x[tris[t, 1]]
+        x2 = x[tris[t, 2]]
+        h = wp.max(wp.length(x1 - x0), wp.max(wp.length(x2 - x1), wp.length(x0 - x2)))
+        l = wp.min(x0, wp.min(x1, x2))
+        u = wp.max(x0, wp.max(x1, x2))
+        lf = wp.vec3f(wp.float32(l[0]), wp.float32(l[1]), wp.float32(l[2]))
+        uf = wp.vec3f(wp.float32(u[0]), wp.float32(u[1]), wp.float32(u[2]))
+        big = wp.max(wp.max(wp.abs(lf[0]), wp.abs(lf[1])), wp.max(wp.abs(lf[2]), wp.max(wp.abs(uf[0]),
+                     wp.max(wp.abs(uf[1]), wp.abs(uf[2])))))
+        pad = wp.float32(1.0e-6) * (wp.float32(1.0) + big)
+        lo[t] = lf - wp.vec3f(pad, pad, pad)
+        hi[t] = uf + wp.vec3f(pad, pad, pad)
+        wp.atomic_max(hmax, tri_capsule[t], wp.float32(h) * wp.float32(1.000001) + wp.float32(1.0e-6))
 
     @wp.kernel(module="unique")
     def to_points(x: wp.array(dtype=vec3), pts: wp.array(dtype=wp.vec3f)):
@@ -135,13 +157,19 @@ def build(scalar):
                             acc += e * (strength[a] * area[i] * (delta - d) / (delta * delta * d))
         F[i] = F[i] + acc
 
-    return SimpleNamespace(to_points=to_points, node_gaps=node_gaps, repulsion_forces=repulsion_forces,
+    return SimpleNamespace(to_points=to_points, tri_bounds=tri_bounds, node_gaps=node_gaps, repulsion_forces=repulsion_forces,
                            image=image, capsule_sums=capsule_sums, capsule_centroids=capsule_centroids,
                            capsule_radii=capsule_radii)
 
 
 def launch_to_points(k, x, pts):
     wp.launch(k.to_points, dim=pts.shape[0], device=pts.device, inputs=[x], outputs=[pts])
+
+
+def launch_tri_bounds(k, x, tris, tri_capsule, lo, hi, hmax):
+    """lo, hi (nt,): the triangles' outward-rounded fp32 boxes; hmax (nc,): each capsule's longest edge."""
+    hmax.zero_()
+    wp.launch(k.tri_bounds, dim=tris.shape[0], device=x.device, inputs=[x, tris, tri_capsule], outputs=[lo, hi, hmax])
 
 
 def launch_repulsion(k, x, node_capsule, meshes, area, strength, delta, img, F):

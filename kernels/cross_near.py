@@ -7,9 +7,11 @@ sub-triangles with the density linear on the triangle):
                                - sum_k G(m_k - x) . q_tk ]
 
 with q_tk the far field's own sources (kernels/single_layer.py, triangle_sources_fem), so the
-correction removes exactly what the far field added. The candidates come from a BVH query (wp.Mesh
-of each capsule's quadrature triangles, refitted to the current positions; fp32 boxes, fp64
-arithmetic) of the box of half-width radius[b] around the target; a triangle at distance d (the exact
+correction removes exactly what the far field added. The candidates come from a query of one grouped BVH
+(wp.Bvh of every capsule's quadrature triangles, a group per capsule, refitted to the current
+positions in one pass: warpcapsule/contact.py update_near; fp32 boxes rounded outward, fp64
+arithmetic), started at capsule b's group root, of the box of half-width radius[b] (b's longest edge
+now) around the target, skipped when b's bounding sphere is farther than that; a triangle at distance d (the exact
 point-triangle distance, `point_triangle_distance`: Ericson 2005, Real-Time Collision Detection,
 5.1.5) of size h (its longest edge) is corrected when d < h, with L = ceil(log2(h / d)) levels,
 1 <= L <= max_level (the sub-triangles are then no larger than d). A triangle closer than
@@ -130,8 +132,8 @@ def build(scalar):
         return acc
 
     @wp.kernel(module="unique")
-    def cross_near(x: wp.array(dtype=vec3), node_capsule: wp.array(dtype=int), meshes: wp.array(dtype=wp.uint64),
-                   cap_tri_start: wp.array(dtype=int), radius: wp.array(dtype=wp.float32),
+    def cross_near(x: wp.array(dtype=vec3), node_capsule: wp.array(dtype=int), bvh: wp.uint64, n_caps: int,
+                   radius: wp.array(dtype=wp.float32),
                    tris: wp.array2d(dtype=int), tri_weight: wp.array(dtype=scalar), corner: wp.array(dtype=vec3),
                    tri_q: wp.array(dtype=vec3), max_level: int, coef: scalar, n_img: int, A: mat33, A_inv: mat33,
                    cen: wp.array(dtype=vec3), rad: wp.array(dtype=scalar), u: wp.array(dtype=vec3),
@@ -141,19 +143,18 @@ def build(scalar):
         acc = vec3(zero, zero, zero)
         n_near = int(0)
         n_short = int(0)
-        for b in range(meshes.shape[0]):
+        for b in range(n_caps):
             for im in range(n_img):
                 # the node moved by -s meets image s of capsule b (kernels/contact.py image)
                 s, bound, primary = image(x[i], a, b, im, n_img, A, A_inv, cen[b], rad[b])
                 r = radius[b]
-                if primary or bound > scalar(1.7320508075688772) * scalar(r):  # beyond the query box's reach
+                if primary or bound > scalar(r):  # no triangle of it within its longest edge
                     continue
                 p = x[i] - s
                 pf = wp.vec3f(wp.float32(p[0]), wp.float32(p[1]), wp.float32(p[2]))
-                q = wp.mesh_query_aabb(meshes[b], pf - wp.vec3f(r, r, r), pf + wp.vec3f(r, r, r))
-                face = int(0)
-                while wp.mesh_query_aabb_next(q, face):
-                    t = cap_tri_start[b] + face
+                q = wp.bvh_query_aabb(bvh, pf - wp.vec3f(r, r, r), pf + wp.vec3f(r, r, r), wp.bvh_get_group_root(bvh, b))
+                t = int(0)
+                while wp.bvh_query_next(q, t):
                     x0 = x[tris[t, 0]]
                     x1 = x[tris[t, 1]]
                     x2 = x[tris[t, 2]]
@@ -190,10 +191,12 @@ def build(scalar):
                            closest_point=closest_point, sub_corners=sub_corners, edge_midpoint=edge_midpoint)
 
 
-def launch_cross_near(k, x, node_capsule, meshes, cap_tri_start, radius, tris, tri_weight, corner, tri_q, max_level,
+def launch_cross_near(k, x, node_capsule, bvh, n_caps, radius, tris, tri_weight, corner, tri_q, max_level,
                       coef, img, u, count, unresolved):
+    """bvh: the id of the grouped BVH of every capsule's quadrature triangles (group = capsule, item = the
+    global triangle index); radius (nc,): each capsule's longest edge now (CapsuleMeshes.update_near)."""
     wp.launch(k.cross_near, dim=x.shape[0], device=x.device,
-              inputs=[x, node_capsule, meshes, cap_tri_start, radius, tris, tri_weight, corner, tri_q, max_level, coef,
+              inputs=[x, node_capsule, bvh, n_caps, radius, tris, tri_weight, corner, tri_q, max_level, coef,
                       img.n_img, img.A, img.A_inv, img.cen, img.rad],
               outputs=[u, count, unresolved])
 

@@ -40,6 +40,11 @@ triangle) at the point of b nearest x_i: the hybrid rule's int_b of the kernel t
 added. w - w_hat is small where the kernel peaks, whatever w does across the gap.
   node_geometry:  A_i = sum of a third of its triangles' areas (quadrature weights), n_i their
                   area-weighted normal (a gather over the node's triangles: deterministic)
+  dl_subtracted_split  the same sum over S blocks of sources, S n threads, then the S partials added
+                  in order (kernels/far_field.py reduce_partial) (a GPU's: a target per thread fills 1 % of it at 2k nodes)
+  operator_combine  z = a v + c D[v] + beta y: the product of the second-kind operator (1 + kappa) I
+                  - (kappa / 4 pi) D for warp.optim.linear's GMRES on the device (components/solve.py)
+  scale_vec       out = s u (the right-hand side 2 / (1 + lambda) u on the device)
 
 Rigid motions are in the kernel of D (PV = -4 pi u); on the unit sphere a linear field E . x
 (E symmetric, traceless) has D[E . x] = (16 pi / 5) E . x, so PV = -(4 pi / 5) E . x and a drop's
@@ -54,6 +59,7 @@ import warp as wp
 from . import common
 from . import contact as _contact
 from . import cross_near as _cross
+from . import far_field as _far
 
 
 @functools.cache
@@ -97,6 +103,27 @@ def build(scalar):
                 r5 = r2 * r2 * wp.sqrt(r2)
                 acc += r * (-six * area[j] * wp.dot(w[j] - wi, r) * wp.dot(r, normal[j]) / r5)
         out[i] = acc
+
+    @wp.kernel(module="unique")
+    def dl_subtracted_split(x: wp.array(dtype=vec3), area: wp.array(dtype=scalar), normal: wp.array(dtype=vec3),
+                            w: wp.array(dtype=vec3), partial: wp.array2d(dtype=vec3)):
+        """dl_subtracted's sum over the sources of split s of S (a contiguous block of about n / S of them) for
+        target i: partial[s, i]. On a GPU a target per thread leaves most of the card idle at a few thousand
+        nodes (2k threads on 132 multiprocessors); S splits give S n threads, and the far field's
+        reduce_partial adds the S partials in split order (deterministic)."""
+        s, i = wp.tid()
+        n = x.shape[0]
+        S = partial.shape[0]
+        xi = x[i]
+        wi = w[i]
+        acc = vec3(zero, zero, zero)
+        for j in range(s * n // S, (s + 1) * n // S):
+            r = x[j] - xi
+            r2 = wp.dot(r, r)
+            if r2 > zero:
+                r5 = r2 * r2 * wp.sqrt(r2)
+                acc += r * (-six * area[j] * wp.dot(w[j] - wi, r) * wp.dot(r, normal[j]) / r5)
+        partial[s, i] = acc
 
     near = _cross.build(scalar)
     closest, sub_corners, edge_midpoint = near.closest_point, near.sub_corners, near.edge_midpoint
@@ -161,9 +188,8 @@ def build(scalar):
     image = _contact.build(scalar).image
 
     @wp.kernel(module="unique")
-    def dl_cross_near(x: wp.array(dtype=vec3), node_capsule: wp.array(dtype=int), meshes: wp.array(dtype=wp.uint64),
-                      cap_tri_start: wp.array(dtype=int), cap_node_start: wp.array(dtype=int),
-                      radius: wp.array(dtype=wp.float32), tris: wp.array2d(dtype=int), tri_weight: wp.array(dtype=scalar),
+    def dl_cross_near(x: wp.array(dtype=vec3), node_capsule: wp.array(dtype=int), bvh: wp.uint64, n_caps: int,
+                      cap_node_start: wp.array(dtype=int), hmax: wp.array(dtype=wp.float32), tris: wp.array2d(dtype=int), tri_weight: wp.array(dtype=scalar),
                       area: wp.array(dtype=scalar), normal: wp.array(dtype=vec3), w: wp.array(dtype=vec3), max_level: int,
                       reach: scalar, resolve: scalar, n_img: int, A: mat33, A_inv: mat33, cen: wp.array(dtype=vec3),
                       rad: wp.array(dtype=scalar), out: wp.array(dtype=vec3), count: wp.array(dtype=int)):
@@ -175,23 +201,22 @@ def build(scalar):
         wi = w[i]
         acc = vec3(zero, zero, zero)
         n_near = int(0)
-        for b in range(meshes.shape[0]):
+        for b in range(n_caps):
             for im in range(n_img):
                 # the node moved by -s meets image s of capsule b
                 s, bound, primary = image(x[i], a, b, im, n_img, A, A_inv, cen[b], rad[b])
-                r = radius[b]
-                if primary or bound > scalar(1.7320508075688772) * scalar(r):  # beyond the query box's reach
+                r = wp.float32(reach) * hmax[b]  # a triangle within reach * h of p has its nearest point in the box
+                if primary or bound > scalar(r):
                     continue
                 p = x[i] - s
                 pf = wp.vec3f(wp.float32(p[0]), wp.float32(p[1]), wp.float32(p[2]))
-                q = wp.mesh_query_aabb(meshes[b], pf - wp.vec3f(r, r, r), pf + wp.vec3f(r, r, r))
-                face = int(0)
+                q = wp.bvh_query_aabb(bvh, pf - wp.vec3f(r, r, r), pf + wp.vec3f(r, r, r), wp.bvh_get_group_root(bvh, b))
+                t = int(0)
                 here = int(0)
                 kern = mat33()  # the hybrid rule's int over b of the kernel: its near triangles' change here
                 best = scalar(1.0e30)
                 w_hat = wi
-                while wp.mesh_query_aabb_next(q, face):
-                    t = cap_tri_start[b] + face
+                while wp.bvh_query_next(q, t):
                     i0 = tris[t, 0]
                     i1 = tris[t, 1]
                     i2 = tris[t, 2]
@@ -239,7 +264,26 @@ def build(scalar):
         out[i] = out[i] + acc
         count[i] = n_near
 
-    return SimpleNamespace(node_geometry=node_geometry, dl_subtracted=dl_subtracted, dl_cross_near=dl_cross_near)
+    @wp.kernel(module="unique")
+    def operator_combine(v: wp.array(dtype=vec3), dv: wp.array(dtype=vec3), y: wp.array(dtype=vec3),
+                         z: wp.array(dtype=vec3), a: scalar, c: scalar, beta: scalar):
+        """z = a v + c dv + beta y, elementwise (y may be z): the second-kind operator's product
+        alpha ((1 + kappa) v - (kappa / 4 pi) D[v]) + beta y with a = alpha (1 + kappa), c = -alpha kappa / 4 pi,
+        dv = D[v], the form warp.optim.linear's LinearOperator asks of a matvec."""
+        i = wp.tid()
+        acc = a * v[i] + c * dv[i]
+        if beta != zero:
+            acc = acc + beta * y[i]
+        z[i] = acc
+
+    @wp.kernel(module="unique")
+    def scale_vec(u: wp.array(dtype=vec3), s: scalar, out: wp.array(dtype=vec3)):
+        i = wp.tid()
+        out[i] = s * u[i]
+
+    return SimpleNamespace(node_geometry=node_geometry, dl_subtracted=dl_subtracted, dl_cross_near=dl_cross_near,
+                           dl_subtracted_split=dl_subtracted_split,
+                           operator_combine=operator_combine, scale_vec=scale_vec)
 
 
 def launch_node_geometry(k, x, tris, tri_weight, node_tri_start, node_tri, area, normal):
@@ -247,18 +291,45 @@ def launch_node_geometry(k, x, tris, tri_weight, node_tri_start, node_tri, area,
               outputs=[area, normal])
 
 
-def launch_dl_subtracted(k, x, area, normal, w, out, pool=None):
-    """D[w] at every node; pool: numerics.threads' pool (the targets split over CPU threads) or None."""
+def dl_splits(device, n: int) -> int:
+    """The source splits S of dl_subtracted_split on a GPU (S n >= 2^17 threads, S <= 64), 1 on the CPU."""
+    if not wp.get_device(device).is_cuda:
+        return 1
+    return max(1, min(64, -(-(1 << 17) // max(n, 1))))
+
+
+def launch_dl_subtracted(k, x, area, normal, w, out, pool=None, partial=None):
+    """D[w] at every node; pool: numerics.threads' pool (the targets split over CPU threads) or None; partial
+    (S, n) vec3 with S > 1: the sum split over S source blocks (dl_subtracted_split, then the far field's
+    reduce_partial adds the partials in order; a GPU's)."""
+    if partial is not None and partial.shape[0] > 1:
+        wp.launch(k.dl_subtracted_split, dim=(partial.shape[0], x.shape[0]), device=x.device,
+                  inputs=[x, area, normal, w], outputs=[partial])
+        red = _far.build_tiled(out.dtype._wp_scalar_type_).reduce_partial
+        wp.launch(red, dim=x.shape[0], device=x.device, inputs=[partial], outputs=[out])
+        return
     common.launch_split(k.dl_subtracted, x.shape[0], [x, w, x, area, normal, w], [out], {0, 1, 6}, pool, x.device)
 
 
-def launch_dl_cross_near(k, x, node_capsule, meshes, cap_tri_start, cap_node_start, radius, tris, tri_weight, area, normal,
+def launch_operator_combine(k, v, dv, y, z, a, c, beta):
+    """z = a v + c dv + beta y (the GMRES operator's product, a matvec of warp.optim.linear)."""
+    sc = z.dtype._wp_scalar_type_
+    wp.launch(k.operator_combine, dim=z.shape[0], device=z.device, inputs=[v, dv, y, z, sc(a), sc(c), sc(beta)])
+
+
+def launch_scale(k, u, s, out):
+    """out = s u."""
+    wp.launch(k.scale_vec, dim=u.shape[0], device=u.device, inputs=[u, out.dtype._wp_scalar_type_(s)], outputs=[out])
+
+
+def launch_dl_cross_near(k, x, node_capsule, bvh, n_caps, cap_node_start, hmax, tris, tri_weight, area, normal,
                          w, max_level, reach, resolve, img, out, count):
-    """out += the refined-minus-node-rule double layer of other capsules' near triangles (BVH meshes refitted to
-    x): a triangle within reach * h of the node, on 4^L sub-triangles with 2^L d >= resolve * h, L <= max_level.
+    """out += the refined-minus-node-rule double layer of other capsules' near triangles (the grouped BVH of
+    the quadrature triangles refitted to x, its id bvh; hmax (nc,) each capsule's longest edge now): a triangle
+    within reach * h of the node, on 4^L sub-triangles with 2^L d >= resolve * h, L <= max_level.
     img: the CapsuleMeshes (its n_img, lattice A, A_inv and capsule bounds: the images of a periodic box)."""
     sc = out.dtype._wp_scalar_type_
     wp.launch(k.dl_cross_near, dim=x.shape[0], device=x.device,
-              inputs=[x, node_capsule, meshes, cap_tri_start, cap_node_start, radius, tris, tri_weight, area, normal, w,
+              inputs=[x, node_capsule, bvh, n_caps, cap_node_start, hmax, tris, tri_weight, area, normal, w,
                       max_level, sc(reach), sc(resolve), img.n_img, img.A, img.A_inv, img.cen, img.rad],
               outputs=[out, count])

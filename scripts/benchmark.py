@@ -19,7 +19,8 @@ C. The components of one velocity evaluation of a suspension (K capsules of NxM 
    whose neighbours are 0.3 a apart; the near-pairs column says whether the near field between capsules
    had corrections to make or only its search): membrane forces,
    far field, each capsule's near field, the near field between capsules, the volume constraint,
-   in ms and as a share of the evaluation; --cases-c 1x128x64,... gives one capsule's breakdown (issue 21).
+   in ms and as a share of the evaluation; --cases-c 1x128x64,... gives one capsule's breakdown (issue 21),
+   --precisions-c fp64,fp32,mixed the same breakdown per precision (the mixed far field beside the fp32 one).
 Writes benchmark.md (and .csv) into --out.
 """
 
@@ -38,6 +39,7 @@ import warp as wp
 
 from warpcapsule import grid as gridmod
 from warpcapsule import model as mdl
+from warpcapsule import placement
 from warpcapsule import scene as sc
 from warpcapsule import simulation as sim
 from warpcapsule.kernels import common, far_field
@@ -259,16 +261,13 @@ def part_b(device, grids, precisions, rows, steps=30, graphs=None):
                 print(f"B {N}x{M} {prec} graph={graph}: {t * 1e3:.3f} ms/step = {1 / t:.1f} RK2 steps/s", flush=True)
 
 
-def part_c(device, cases, rows, gap=0.3, reps=5):
-    """Per-component time of one velocity evaluation for K capsules on a lattice."""
-    for K, (N, M) in cases:
-        side = math.ceil(K ** (1.0 / 3.0) - 1e-9)  # the smallest cube holding K (K = 2: 2 per side, the first 2 kept)
-        spacing = 2.0 + gap
-        centers = [[(i - (side - 1) / 2) * spacing, (j - (side - 1) / 2) * spacing, (k - (side - 1) / 2) * spacing]
-                   for i in range(side) for j in range(side) for k in range(side)][:K]
+def part_c(device, cases, rows, gap=0.3, reps=5, precisions=("fp64",)):
+    """Per-component time of one velocity evaluation for K capsules on a lattice, per precision."""
+    for (K, (N, M)), prec in ((c, p) for c in cases for p in precisions):
+        centers = placement.lattice_centers(K, gap).tolist()  # the smallest cube holding K, the first K sites
         scene = sc.from_dict({"capsule": [{"grid": [N, M], "center": c} for c in centers], "membrane": {"G": 0.05},
                               "time": {"integrator": "rk2", "dt": 1e-5, "t_end": 1.0}, "output": {"frames": False}})
-        m = mdl.Model.from_scene(scene, device=device)
+        m = mdl.Model.from_scene(scene, device=device, precision=prec)
         v = m.velocity()
         x = m.vectors(m.X)
         u = m.zeros(m.types.vec3, m.n_nodes)
@@ -280,6 +279,7 @@ def part_c(device, cases, rows, gap=0.3, reps=5):
             "far field": lambda: v.far.evaluate(x, v.forces.outputs["tri_q"]),
             "near field (each capsule's own)": lambda: v.near.evaluate(x, v.far.outputs["far"], m.flow.grad_u, v.coef, u),
             "near field between capsules": (lambda: v.cross.evaluate(x, v.coef, u)) if v.cross is not None else None,
+            "  of which its BVH refit": (lambda: v.cross.bvh.update_near(x)) if v.cross is not None else None,
             "volume constraint": (lambda: v.constraint.project(x, u)) if v.constraint is not None else None,
         }
         total = timed(lambda: v(x, u), sync, reps=reps)
@@ -288,9 +288,10 @@ def part_c(device, cases, rows, gap=0.3, reps=5):
             if f is None:
                 continue
             t = timed(f, sync, reps=reps)
-            rows.append(dict(part="C", case=f"{K} x {N}x{M}", component=name, targets=m.n_nodes, ms=t * 1e3,
+            label = f"{K} x {N}x{M}" + ("" if prec == "fp64" else f" {prec}")
+            rows.append(dict(part="C", case=label, component=name, targets=m.n_nodes, ms=t * 1e3,
                              share=t / total, evaluation_ms=total * 1e3, near_pairs=count))
-            print(f"C {K} x {N}x{M} {name}: {t * 1e3:.3f} ms = {100 * t / total:.1f} % of {total * 1e3:.3f} ms", flush=True)
+            print(f"C {label} {name}: {t * 1e3:.3f} ms = {100 * t / total:.1f} % of {total * 1e3:.3f} ms", flush=True)
 
 
 def write(out: Path, rows, device, peaks):
@@ -364,6 +365,7 @@ def main(argv=None):
     ap.add_argument("--graph-only", action="store_true", help="part B: CUDA-graph steps only")
     ap.add_argument("--variants", action="store_true", help="part A on a GPU: time every far-field variant too")
     ap.add_argument("--precisions", default="fp64,fp32", help="part B: precisions side by side (fp64, fp32, mixed)")
+    ap.add_argument("--precisions-c", default="fp64", help="part C: precisions (fp64, fp32, mixed)")
     ap.add_argument("--grids-b", default=None, help="part B: grids NxM,... instead of the default list")
     ap.add_argument("--cases", default=None,
                     help="part A cases instead of the default list: KxNxM,... (K capsules of an NxM grid), e.g. 16x64x32")
@@ -391,7 +393,8 @@ def main(argv=None):
     if a.grids_b:
         grids_b = sc.parse_grids(a.grids_b, "--grids-b")
     precisions_b = tuple(a.precisions.split(","))
-    for prec in precisions_b:
+    precisions_c = tuple(a.precisions_c.split(","))
+    for prec in precisions_b + precisions_c:
         mdl.check_precision(prec)
     if "A" in a.parts:
         part_a(a.device, cases, ("fp64", "fp32"), peaks, rows, not a.no_torch, a.variants)
@@ -401,7 +404,7 @@ def main(argv=None):
         cases_c = [(8, (16, 8))] if a.small else [(8, (32, 16)), (64, (32, 16))]
         if a.cases_c:
             cases_c = [(len(grids), grids[0]) for _, grids in (parse_case(c) for c in a.cases_c.split(","))]
-        part_c(a.device, cases_c, rows)
+        part_c(a.device, cases_c, rows, precisions=precisions_c)
     write(Path(a.out), rows, a.device, peaks)
 
 

@@ -105,6 +105,38 @@ def geodesic_sphere(s):
     return X / np.linalg.norm(X, axis=1)[:, None], np.asarray(m.mesh.triangles)  # nodes on the unit sphere
 
 
+def test_real_harmonics_match_scipy():
+    """analysis.real_harmonics (the normalised Legendre recurrence) against SciPy's sph_harm_y per (l, m),
+    to l = 40 on random directions and the poles: measured 3e-14 at most."""
+    from scipy import special
+
+    rng = np.random.default_rng(3)
+    d = np.vstack([rng.normal(size=(400, 3)) * rng.uniform(0.5, 2.0, (400, 1)), [[0, 0, 1], [0, 0, -3], [2, 0, 0]]])
+    theta = np.arccos(np.clip(d[:, 2] / np.linalg.norm(d, axis=1), -1, 1))
+    phi = np.arctan2(d[:, 1], d[:, 0])
+    A = analysis.real_harmonics(40, d, l_min=3)
+    for l in (3, 4, 17, 40):
+        for m in range(-l, l + 1):
+            y = special.sph_harm_y(l, abs(m), theta, phi) if hasattr(special, "sph_harm_y") else special.sph_harm(abs(m), l, phi, theta)
+            ref = y.real if m == 0 else np.sqrt(2.0) * (y.imag if m < 0 else y.real)
+            np.testing.assert_allclose(A[:, l * l + l + m - 9], ref, rtol=0, atol=1e-12)
+
+
+def test_shape_spectrum_solvers_agree():
+    """The conjugate-gradient solve of the normal equations against the Cholesky one on a rough ellipsoid
+    (geodesic s = 4, l_max 28, P_l falling from 3e-3 at l = 2 to 1e-20): the amplitudes P_l^(1/2) (in units
+    of the mean radius) within 1e-14, measured 1.1e-15, the fp64 round-off of the coefficients; a solver
+    name outside the allowed ones is refused by name."""
+    X, T = geodesic_sphere(4)
+    x = X * np.array([1.1, 0.9, 1.0]) + 0.01 * np.sin(7 * X[:, 0])[:, None] * X
+    l, P1, R1 = analysis.shape_spectrum(x, T, solver="cholesky")
+    l, P2, R2 = analysis.shape_spectrum(x, T, solver="cg")
+    np.testing.assert_allclose(np.sqrt(P2), np.sqrt(P1), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(R2, R1, rtol=1e-14)
+    with pytest.raises(ValueError, match="solver = 'lu'.*'cholesky', 'cg'"):
+        analysis.shape_spectrum(x, T, solver="lu")
+
+
 @pytest.mark.parametrize("l0, m0", [(2, 0), (7, 3), (10, -4)])
 def test_shape_spectrum_of_a_perturbed_sphere(l0, m0):
     """analysis.shape_spectrum: a sphere of radius 1.3 displaced radially by eps Y_lm (real, orthonormal)

@@ -81,10 +81,10 @@ def test_the_shear_rate_is_a_device_parameter(device):
 def _host_calls(velocity, model, monkeypatch):
     """How many host calls one velocity evaluation makes that a CUDA graph capture cannot hold: reads and
     writes of Warp arrays from the host (numpy, assign, list: on a GPU each is a copy), BVH refits
-    (wp.Mesh.refit) and hash-grid builds (wp.HashGrid.build), both host-driven. Two evaluations: the second
+    (wp.Mesh.refit, wp.Bvh.refit) and hash-grid builds (wp.HashGrid.build), host-driven. Two evaluations: the second
     is what a replayed step does (the first may set up)."""
     calls = [0]
-    targets = [(wp.array, n) for n in ("numpy", "assign", "list")] + [(wp.Mesh, "refit"), (wp.HashGrid, "build")]
+    targets = [(wp.array, n) for n in ("numpy", "assign", "list")] + [(wp.Mesh, "refit"), (wp.Bvh, "refit"), (wp.HashGrid, "build")]
     for owner, name in targets:
         real = getattr(owner, name)
 

@@ -572,3 +572,60 @@ def test_stabilized_bending_step_at_lambda_not_one(lam):
     s_lam = st.mobility(0.01)
     st.lam = 1.0
     np.testing.assert_allclose(s_lam / st.mobility(0.01), (0.5 * (1.0 + lam)) ** (-4.0 / 3.0), rtol=1e-12)
+
+
+@pytest.mark.parametrize("lam", [0.2, 5.0])
+def test_device_and_host_gmres_agree(lam, device):
+    """numerics.gmres_solver: warp.optim.linear's GMRES on the model's device (the default for one capsule) and
+    SciPy's on the host solve the same system: the velocity of a deformed capsule (geodesic s = 2, nodes
+    stretched by diag(1.1, 0.95, 0.97), so the membrane loads) within 5e-8 relative (both solve to 1e-8;
+    measured 6.2e-9 and 2.1e-9 at lambda = 0.2, 5), SciPy in 7 and 8 iterations (residuals 6.6e-9, 3.0e-9),
+    the device in one GMRES(12) cycle (12; 1.0e-14, 1.5e-13): a whole cycle buys the smaller residual. A
+    device solve of several capsules is refused by name."""
+    us, its = {}, {}
+    for solver in ("warp", "scipy"):
+        d = {"capsule": {"mesh": "geodesic", "subdivisions": 2}, "membrane": {"law": "neo-hookean", "G": 0.1},
+             "flow": {"viscosity_ratio": lam}, "numerics": {"gmres_solver": solver}}
+        m = Model.from_scene(sc.from_dict(d), device=device)
+        v = m.velocity()
+        assert v.on_device is (solver == "warp")
+        m.flow.set_time(0.0)
+        u = m.zeros(m.types.vec3, m.n_nodes)
+        v(m.vectors(m.X * np.array([1.1, 0.95, 0.97])), u)
+        us[solver], its[solver] = u.numpy().astype(np.float64), v.iterations
+        assert v.residual < 1e-8
+    np.testing.assert_allclose(us["warp"], us["scipy"], rtol=0, atol=5e-8 * np.abs(us["scipy"]).max())
+    assert its["warp"] == 12 and 5 <= its["scipy"] <= 12, its
+    two = {"capsule": [{"mesh": "geodesic", "subdivisions": 1, "center": [0, 0, 0]},
+                       {"mesh": "geodesic", "subdivisions": 1, "center": [4, 0, 0]}],
+           "flow": {"viscosity_ratio": lam}, "numerics": {"gmres_solver": "warp"}}
+    with pytest.raises(SceneError, match='numerics.gmres_solver = "warp": the device solve covers one capsule'):
+        sc.from_dict(two)
+
+
+def test_split_double_layer_sum_matches_the_single_pass(device):
+    """kernels/double_layer.py dl_subtracted_split + far_field reduce_partial (a GPU's form: the sources in S blocks) against
+    dl_subtracted on a deformed geodesic s = 2 mesh with a random density, S = 7 (blocks of unequal length):
+    within 1e-13 relative (the order of the sum differs), and dl_splits' choice (1 on the CPU; on a GPU
+    S n >= 2^17, S <= 64)."""
+    import warp as wp
+
+    from warpcapsule.kernels import double_layer as kdl
+
+    m = model(2, 3.0)
+    k = kdl.build(m.scalar)
+    T, n = m.types, m.n_nodes
+    rng = np.random.default_rng(5)
+    x = wp.array(m.X * np.array([1.1, 0.95, 0.97]), dtype=T.vec3, device=device)
+    area = wp.array(rng.uniform(0.01, 0.02, n), dtype=m.scalar, device=device)
+    nrm = rng.normal(size=(n, 3))
+    normal = wp.array(nrm / np.linalg.norm(nrm, axis=1)[:, None], dtype=T.vec3, device=device)
+    w = wp.array(rng.normal(size=(n, 3)), dtype=T.vec3, device=device)
+    one, split = (wp.zeros(n, dtype=T.vec3, device=device) for _ in range(2))
+    kdl.launch_dl_subtracted(k, x, area, normal, w, one)
+    kdl.launch_dl_subtracted(k, x, area, normal, w, split, partial=wp.zeros((7, n), dtype=T.vec3, device=device))
+    a, b = one.numpy(), split.numpy()
+    np.testing.assert_allclose(b, a, rtol=0, atol=1e-13 * np.abs(a).max())
+    assert kdl.dl_splits("cpu", 2000) == 1
+    if wp.get_device(device).is_cuda:
+        assert kdl.dl_splits(device, 1986) == 64 and kdl.dl_splits(device, 32514) == 5

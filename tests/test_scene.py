@@ -1,5 +1,6 @@
 """Scene validation: bad input stops before any work, with a message naming the field and the allowed values."""
 
+import numpy as np
 import pytest
 
 from warpcapsule import scene as sc
@@ -130,3 +131,37 @@ def test_numpy_values_become_python_ones_and_the_scene_writes_valid_toml():
                       "capsule": {"grid": [np.int64(16), 8]}})
     assert type(s.time.dt) is float and all(type(v) is int for v in s.capsule.grid)
     assert sc.load(text=s.to_toml()) == s
+
+
+def test_lattice_centers():
+    """placement.lattice_centers: the first n sites of the smallest cube holding them, neighbours 2 + gap
+    apart, centred on the origin; bad input refused by name."""
+    from warpcapsule import placement
+    from warpcapsule.errors import SceneError
+
+    c = placement.lattice_centers(8, 0.3)
+    assert c.shape == (8, 3) and np.allclose(c.mean(0), 0.0)
+    d = np.linalg.norm(c[:, None] - c[None], axis=2)
+    assert np.isclose(d[d > 0].min(), 2.3) and np.isclose(d.max(), 2.3 * np.sqrt(3))
+    assert placement.lattice_centers(9, 0.5).shape == (9, 3)  # a 3 x 3 x 3 cube, the first 9 sites
+    with pytest.raises(SceneError, match="lattice: n = 0"):
+        placement.lattice_centers(0, 0.3)
+
+
+def test_per_capsule_tables_equal_the_whole_mesh():
+    """grid.Mesh.build_tables and Mesh.near, computed capsule by capsule (each distinct grid once: 1000
+    capsules of 32x16 set up in seconds, not minutes), equal the whole-mesh functions on a mixed scene
+    (latlong 8x4 twice, one with its poles on x, 12x6 and a geodesic s = 2), ring depths 0-2."""
+    from warpcapsule import grid as gm
+    from warpcapsule import mesh as wm
+
+    d = {"capsule": [{"grid": [8, 4], "center": [0, 0, 0]}, {"mesh": "geodesic", "subdivisions": 2, "center": [4, 0, 0]},
+                     {"grid": [8, 4], "center": [0, 4, 0], "grid_axis": "x"}, {"grid": [12, 6], "center": [0, 0, 5]},
+                     {"grid": [8, 4], "center": [0, 8, 0]}]}
+    m = wm.build_mesh(sc.from_dict(d))
+    for a, b in zip(gm.triangle_edges(m.triangles), (m.edges, m.tri_edge, m.edge_tri_start, m.edge_tri)):
+        np.testing.assert_array_equal(a, b)
+    for rings in (0, 1, 2):
+        for a, b in zip(gm.near_lists(m.n_nodes, m.elements, m.triangles, m.tri_element, rings), m.near(rings)):
+            np.testing.assert_array_equal(a, b)
+    assert not gm.build_grid(8, 4).triangles.flags.writeable  # the shared grid is read-only

@@ -121,6 +121,19 @@ def test_benchmark_part_c(tmp_path):
     assert all(0.0 < float(r["share"]) < 1.5 for r in rows)
 
 
+def test_cluster_run_script(tmp_path):
+    """scripts/cluster_run.py: two capsules of 8x4 on the lattice (gap 0.3 a), the near field between them on:
+    completed, the gap reported below its rest value (they approach in shear), and the set's stress."""
+    import cluster_run
+
+    cluster_run.main(["--count", "2", "--mesh", "latlong:8x4", "--t-end", "0.1", "--frame-dt", "0.05",
+                      "--out", str(tmp_path)])
+    rows = list(csv.DictReader(open(tmp_path / "cluster.csv")))
+    assert len(rows) == 1 and rows[0]["status"] == "completed" and int(rows[0]["nodes"]) == 52
+    assert 0.0 < float(rows[0]["min_gap"]) < 0.3 and float(rows[0]["Sxy_set"]) > 0
+    assert "| 2 | 52 | completed |" in (tmp_path / "cluster.md").read_text()
+
+
 def test_wrinkles_script(tmp_path):
     """scripts/wrinkles.py on geodesic s = 1 and 3 (a short run at G = 0.05 with bending): the spectra of
     the late frames are written, s = 1 (42 nodes, l_max 2) reports no degrees above the smooth shape's,
@@ -208,7 +221,13 @@ def test_lambda_cost_script(tmp_path):
     lambda_cost.main(["--lams", "1,3", "--meshes", "geodesic:1", "--steps", "2", "--out", str(tmp_path)])
     rows = list(csv.DictReader(open(tmp_path / "lambda_cost.csv")))
     assert [r["solve"] for r in rows] == ["explicit", "gmres"] and float(rows[1]["iterations"]) > 0
-    assert float(rows[0]["ratio_to_lambda1"]) == 1.0
+    assert float(rows[0]["ratio_to_lambda1"]) == 1.0 and rows[1]["solver"] == "warp GMRES(12)"
+    # --solvers side by side, --restarts the device GMRES(k)'s cycle
+    lambda_cost.main(["--lams", "3", "--meshes", "geodesic:1", "--steps", "1", "--solvers", "warp,scipy", "--restarts", "6,12",
+                      "--out", str(tmp_path / "solvers")])
+    rows = list(csv.DictReader(open(tmp_path / "solvers" / "lambda_cost.csv")))
+    assert [r["solver"] for r in rows] == ["warp GMRES(6)", "warp GMRES(12)", "scipy"]
+    assert all(float(r["residual"]) < 1e-8 for r in rows)
     lambda_cost.main(["--lams", "1,3", "--meshes", "geodesic:1", "--steps", "2", "--box", "4", "--tol", "1e-6",
                       "--out", str(tmp_path / "box")])
     rows = list(csv.DictReader(open(tmp_path / "box" / "lambda_cost.csv")))

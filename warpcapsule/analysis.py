@@ -79,25 +79,62 @@ def trace_geometry(pts: np.ndarray):
 def real_harmonics(l_max: int, d: np.ndarray, l_min: int = 0) -> np.ndarray:
     """The real orthonormal spherical harmonics of degree l_min..l_max in the directions of the vectors d
     (n, 3), any length: an (n, (l_max + 1)^2 - l_min^2) matrix, columns ordered by l and m = -l..l within
-    each (m < 0 the sine, m > 0 the cosine harmonics, times sqrt 2)."""
-    from scipy import special
+    each (m < 0 the sine, m > 0 the cosine harmonics, times sqrt 2; the Condon-Shortley phase, as SciPy's
+    sph_harm_y). By the standard three-term recurrence of the fully normalised associated Legendre
+    functions in l at fixed m (stable; SciPy's per-(l, m) calls took minutes at l_max = 115 on 40962
+    points, sph_harm_y_all two minutes and 17 GB; this a few seconds): Q_m^m = -((2m + 1) / 2m)^(1/2)
+    sin(theta) Q_(m-1)^(m-1), Q_(m+1)^m = (2m + 3)^(1/2) cos(theta) Q_m^m, Q_l^m = a (cos(theta) Q_(l-1)^m
+    - b Q_(l-2)^m) with a = ((4l^2 - 1) / (l^2 - m^2))^(1/2), b = (((l - 1)^2 - m^2) / (4 (l - 1)^2 - 1))^(1/2)."""
+    d = np.asarray(d, np.float64)
+    out = np.empty((len(d), (l_max + 1) ** 2 - l_min * l_min), order="F")  # columns written whole
+    # NumPy's array operations release the GIL: blocks of rows on every core (40962 x 13456 in 5.8 s on
+    # two cores against 11.6 s on one, measured here)
+    import os
+    from concurrent.futures import ThreadPoolExecutor
 
-    theta = np.arccos(np.clip(d[:, 2] / np.linalg.norm(d, axis=1), -1.0, 1.0))
+    n_blocks = max(1, min(os.cpu_count() or 1, len(d) // 4096))
+    edges = np.linspace(0, len(d), n_blocks + 1).astype(int)
+    if n_blocks == 1:
+        _harmonic_rows(l_max, l_min, d, out)
+    else:
+        with ThreadPoolExecutor(n_blocks) as ex:
+            list(ex.map(lambda k: _harmonic_rows(l_max, l_min, d[edges[k]:edges[k + 1]], out[edges[k]:edges[k + 1]]),
+                        range(n_blocks)))
+    return out
+
+
+def _harmonic_rows(l_max: int, l_min: int, d: np.ndarray, out: np.ndarray):
+    rho = np.linalg.norm(d, axis=1)
+    ct = np.clip(d[:, 2] / rho, -1.0, 1.0)
+    st = np.sqrt(np.maximum(0.0, 1.0 - ct * ct))
     phi = np.arctan2(d[:, 1], d[:, 0])
 
-    if hasattr(special, "sph_harm_y"):  # scipy >= 1.15 (sph_harm is gone from 1.17)
-        Y = lambda l, m: special.sph_harm_y(l, m, theta, phi)  # noqa: E731
-    else:
-        Y = lambda l, m: special.sph_harm(m, l, phi, theta)  # noqa: E731
-    cols = []
-    for l in range(l_min, l_max + 1):
-        for m in range(-l, l + 1):
-            y = Y(l, abs(m))
-            cols.append(y.real if m == 0 else math.sqrt(2.0) * (y.imag if m < 0 else y.real))
-    return np.stack(cols, axis=1)
+    def put(l, m, col):
+        if l >= l_min:
+            out[:, l * l + l + m - l_min * l_min] = col
+
+    qmm = np.full(len(d), math.sqrt(1.0 / (4.0 * math.pi)))
+    for m in range(l_max + 1):
+        if m > 0:
+            qmm = -math.sqrt((2.0 * m + 1.0) / (2.0 * m)) * st * qmm
+        if m == 0:
+            trig = [(0, 1.0)]
+        else:
+            trig = [(m, math.sqrt(2.0) * np.cos(m * phi)), (-m, math.sqrt(2.0) * np.sin(m * phi))]
+        q2, q1 = None, qmm
+        for l in range(m, l_max + 1):
+            if l == m + 1:
+                q2, q1 = q1, math.sqrt(2.0 * m + 3.0) * ct * q1
+            elif l > m + 1:
+                a = math.sqrt((4.0 * l * l - 1.0) / (l * l - m * m))
+                b = math.sqrt(((l - 1.0) ** 2 - m * m) / (4.0 * (l - 1.0) ** 2 - 1.0))
+                q2, q1 = q1, a * (ct * q1 - b * q2)
+            for mm, t in trig:
+                put(l, mm, q1 * t)
 
 
-def shape_spectrum(x: np.ndarray, tris: np.ndarray, weight: np.ndarray | None = None, l_max: int | None = None):
+def shape_spectrum(x: np.ndarray, tris: np.ndarray, weight: np.ndarray | None = None, l_max: int | None = None,
+                   solver: str = "auto"):
     """The shape's power per spherical-harmonic degree: the radial function r(omega) of the closed surface
     (nodes x, triangles tris with their quadrature weights: the mesh's tri_weight, default 1) about its area
     centroid, fitted by area-weighted least squares with the real
@@ -106,7 +143,17 @@ def shape_spectrum(x: np.ndarray, tris: np.ndarray, weight: np.ndarray | None = 
     gives eps^2 / (4 pi R^2) at l). A smooth deformation fills the low degrees (an ellipsoid the even
     ones, falling geometrically with the deformation); a wrinkle of wavelength w fills the degrees about
     l (l + 1) = (2 pi R / w)^2, and grid-scale roughness the last few below l_max. Needs a star-shaped
-    surface about its centroid. Returns (l, P_l, R)."""
+    surface about its centroid. Returns (l, P_l, R).
+
+    The normal equations: with area weights the harmonics are nearly orthonormal (the Gram matrix is near
+    4 pi R^2 I, its condition number near 1), so `solver = "cholesky"` (the Gram matrix and its Cholesky
+    factor) is as accurate as an SVD, and `"cg"` (SciPy's conjugate gradients on the same equations,
+    Jacobi-preconditioned, two products with the harmonics per iteration, to a relative residual of
+    1e-14) reaches the same coefficients without forming the Gram matrix: 7e12 flops at s = 6 (40962
+    nodes, 13456 harmonics) against about 2e10. "auto": Cholesky up to 4000 harmonics (s = 5: 3364),
+    conjugate gradients above. A solve that misses the residual raises."""
+    if solver not in ("auto", "cholesky", "cg"):
+        raise ValueError(f"shape_spectrum: solver = {solver!r}; allowed: 'auto', 'cholesky', 'cg'")
     x = np.asarray(x, np.float64)
     w = dg.node_areas(x, tris, np.ones(len(tris)) if weight is None else weight)
     c = (w[:, None] * x).sum(0) / w.sum()
@@ -115,13 +162,23 @@ def shape_spectrum(x: np.ndarray, tris: np.ndarray, weight: np.ndarray | None = 
     if l_max is None:
         l_max = int(math.floor(math.sqrt(len(x) / 3.0))) - 1
     A = real_harmonics(l_max, d)
-    # the normal equations: with area weights the harmonics are nearly orthonormal (the Gram matrix is near
-    # 4 pi R^2 I, its condition number near 1), so Cholesky is as accurate as an SVD and far cheaper at
-    # s = 5 (10242 nodes, 3364 harmonics)
-    from scipy.linalg import cho_factor, cho_solve
+    rhs = A.T @ (w * r)
+    if solver == "cholesky" or (solver == "auto" and A.shape[1] <= 4000):
+        from scipy.linalg import cho_factor, cho_solve
 
-    Aw = A * w[:, None]
-    coef = cho_solve(cho_factor(Aw.T @ A), Aw.T @ r)
+        coef = cho_solve(cho_factor((A * w[:, None]).T @ A), rhs)
+    else:
+        from scipy.sparse.linalg import LinearOperator, cg
+
+        nc = A.shape[1]
+        diag = np.einsum("ij,ij,i->j", A, A, w)
+        M = LinearOperator((nc, nc), matvec=lambda v: A.T @ (w * (A @ v)), dtype=np.float64)
+        coef, info = cg(M, rhs, x0=rhs / diag, rtol=1e-14, atol=0.0, maxiter=200,
+                        M=LinearOperator((nc, nc), matvec=lambda v: v / diag, dtype=np.float64))
+        res = np.linalg.norm(M @ coef - rhs) / np.linalg.norm(rhs)
+        if info != 0 or not res < 1e-12:
+            raise RuntimeError(f"shape_spectrum: conjugate gradients stopped at relative residual {res:.1e} "
+                               f"(info {info}): the harmonics are not near-orthonormal on this surface")
     R = coef[0] / math.sqrt(4.0 * math.pi)
     ls = np.arange(l_max + 1)
     P = np.array([np.sum(coef[l * l:(l + 1) ** 2] ** 2) for l in ls]) / (4.0 * math.pi * R * R)

@@ -16,8 +16,15 @@ from .kernels import contact
 
 class CapsuleMeshes:
     """A Warp BVH mesh (wp.Mesh) of every capsule's quadrature triangles over one shared fp32 copy of
-    the node positions (one per model: `Model.capsule_meshes`); `update(x)` copies x and refits them. `ids` (nc,) uint64 for the kernels;
+    the node positions (one per model: `Model.capsule_meshes`), for the point queries of the gap check
+    and the repulsion; `update(x)` copies x and refits them. `ids` (nc,) uint64 for the kernels;
     capsule c's face f is the quadrature triangle capsule_tri_start[c] + f.
+
+    For the near field between capsules, which runs every evaluation, one grouped BVH (wp.Bvh) of the
+    same triangles, a group per capsule (`tri_bvh`, its id `tri_bvh_id`; an item is the global triangle
+    index): `update_near(x)` computes the triangles' outward-rounded fp32 boxes and each capsule's
+    longest current edge (`hmax`, nc) in one launch and refits it once, however many capsules (a refit
+    per capsule mesh cost about 0.15 ms each on an H100, 10 ms for 64 capsules; issue 16).
 
     In a periodic box (issue 17) the kernels also meet every capsule's images (kernels/contact.py):
     the attributes n_img (27; 1 unbounded), A, A_inv (the sheared lattice, `set_strain`), cen, rad
@@ -42,6 +49,15 @@ class CapsuleMeshes:
                                                                              dtype=wp.int32, device=model.device)))
         self.ids = wp.array(np.array([m.id for m in self.meshes], dtype=np.uint64), dtype=wp.uint64,
                             device=model.device)
+        nt = mesh.triangles.shape[0]
+        self.tri_lo = wp.zeros(nt, dtype=wp.vec3f, device=model.device)
+        self.tri_hi = wp.zeros(nt, dtype=wp.vec3f, device=model.device)
+        self.hmax = wp.zeros(nc, dtype=wp.float32, device=model.device)
+        self._groups = wp.array(model.tri_capsule.astype(np.int32), dtype=wp.int32, device=model.device)
+        contact.launch_tri_bounds(self.k, model.vectors(model.X), model.arrays["tris"], model.arrays["tri_capsule"],
+                                  self.tri_lo, self.tri_hi, self.hmax)
+        self.tri_bvh = wp.Bvh(self.tri_lo, self.tri_hi, groups=self._groups)
+        self.tri_bvh_id = self.tri_bvh.id
 
     def set_strain(self, strain: float):
         T = self.model.types
@@ -55,11 +71,21 @@ class CapsuleMeshes:
         self.A, self.A_inv = T.mat33(*A.ravel()), T.mat33(*A_inv.ravel())
 
     def update(self, x):
+        """The per-capsule meshes (and the capsules' bounding spheres) at x."""
         contact.launch_to_points(self.k, x, self.points)
         for m in self.meshes:
             m.refit()
-        if self.periodic:
-            contact.launch_bounds(self.k, x, self.model.arrays["node_capsule"], self._acc, self._count, self.cen, self.rad)
+        self._bounds(x)
+
+    def update_near(self, x):
+        """The grouped BVH, hmax and the capsules' bounding spheres at x (no host round trip)."""
+        A = self.model.arrays
+        contact.launch_tri_bounds(self.k, x, A["tris"], A["tri_capsule"], self.tri_lo, self.tri_hi, self.hmax)
+        self.tri_bvh.refit()
+        self._bounds(x)
+
+    def _bounds(self, x):
+        contact.launch_bounds(self.k, x, self.model.arrays["node_capsule"], self._acc, self._count, self.cen, self.rad)
 
 
 class Gaps:

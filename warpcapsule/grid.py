@@ -16,6 +16,8 @@ Several capsules are concatenated into one `Mesh` with per-capsule offsets.
 
 from __future__ import annotations
 
+import functools
+import hashlib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -69,6 +71,13 @@ def node_index(N: int, M: int, i: int, j: int) -> int:
 
 
 def build_grid(N: int, M: int) -> Grid:
+    """The N x M latlong grid, built once per (N, M) and shared (its arrays read-only): 1000 capsules of
+    one grid build it once."""
+    return _build_grid(N, M)
+
+
+@functools.lru_cache(maxsize=16)
+def _build_grid(N: int, M: int) -> Grid:
     if N < 4 or M < 2:
         raise ValueError("capsule.grid: need N >= 4 azimuthal and M >= 2 meridional intervals")
     n_nodes = N * (M - 1) + 2
@@ -116,7 +125,7 @@ def build_grid(N: int, M: int) -> Grid:
             eta_p[k], eta_m[k] = idx(i + 1, j), idx(i - 1, j)
     meridians = np.array([[idx(i, j) for i in range(M + 1)] for j in range(N)], np.int64)
     rings = np.array([[idx(i, j) for j in range(N)] for i in range(1, M)], np.int64).reshape(M - 1, N)
-    return Grid(
+    g = Grid(
         N=N,
         M=M,
         n_nodes=n_nodes,
@@ -134,6 +143,10 @@ def build_grid(N: int, M: int) -> Grid:
         rings=rings,
         directions=d,
     )
+    for a in vars(g).values():
+        if isinstance(a, np.ndarray):
+            a.setflags(write=False)
+    return g
 
 
 def reference_positions(grid: Grid, profile: shapes.Profile, frame) -> np.ndarray:
@@ -275,13 +288,56 @@ class Mesh:
         triangles), for viewers; the quadrature uses `triangles` (both splits, weights 1/2)."""
         return self.triangles[self.tri_split != 1]
 
+    def _local(self, c: int):
+        """Capsule c's topology in its own numbering: (key, n_nodes, elements, triangles, tri_element) and
+        its offsets (node, element, triangle). The key is the topology's bytes, so capsules of one grid
+        share a table computed once (1000 capsules of 32x16: the per-node Python loops once, not 1000
+        times; the tables are per-capsule anyway, nodes of different capsules sharing no element)."""
+        n0, n1 = int(self.capsule_node_start[c]), int(self.capsule_node_start[c + 1])
+        e0, e1 = int(self.capsule_element_start[c]), int(self.capsule_element_start[c + 1])
+        t0, t1 = int(self.capsule_tri_start[c]), int(self.capsule_tri_start[c + 1])
+        el = self.elements[e0:e1]
+        el = np.where(el >= 0, el - n0, -1)
+        tri = self.triangles[t0:t1] - n0
+        te = self.tri_element[t0:t1] - e0
+        key = (n1 - n0, el.shape, tri.shape, hashlib.sha1(el.tobytes() + tri.tobytes() + te.tobytes()).hexdigest())
+        return key, n1 - n0, el, tri, te, (n0, e0, t0)
+
     def build_tables(self):
-        self.edges, self.tri_edge, self.edge_tri_start, self.edge_tri = triangle_edges(self.triangles)
+        """Edges (triangle_edges) and node -> triangle lists, capsule by capsule (identical to the whole
+        mesh's: a capsule's triangles are contiguous and its nodes its own), each distinct grid once."""
+        memo, edges, tri_edge, starts, flats = {}, [], [], [np.zeros(1, np.int64)], []
+        n_edge, n_entry = 0, 0
+        for c in range(self.n_capsules):
+            key, n, el, tri, te, (n0, e0, t0) = self._local(c)
+            if key not in memo:
+                memo[key] = triangle_edges(tri)
+            ed, tre, st, fl = memo[key]
+            edges.append(ed + n0)
+            tri_edge.append(tre + n_edge)
+            starts.append(st[1:] + n_entry)
+            flats.append(fl + 3 * t0)
+            n_edge += ed.shape[0]
+            n_entry += int(st[-1])
+        self.edges = np.concatenate(edges).reshape(-1, 2)
+        self.tri_edge = np.concatenate(tri_edge)
+        self.edge_tri_start, self.edge_tri = np.concatenate(starts), np.concatenate(flats)
         self.node_tri_start, self.node_tri = node_triangles(self.n_nodes, self.triangles)
         return self
 
     def near(self, rings: int):
-        return near_lists(self.n_nodes, self.elements, self.triangles, self.tri_element, rings)
+        """near_lists of the whole mesh, computed capsule by capsule (each distinct grid once)."""
+        memo, starts, flats = {}, [np.zeros(1, np.int64)], []
+        n_entry = 0
+        for c in range(self.n_capsules):
+            key, n, el, tri, te, (n0, e0, t0) = self._local(c)
+            if key not in memo:
+                memo[key] = near_lists(n, el, tri, te, rings)
+            st, fl = memo[key]
+            starts.append(st[1:] + n_entry)
+            flats.append(fl + 4 * t0)  # an entry is t * 4 + corner
+            n_entry += int(st[-1])
+        return np.concatenate(starts), np.concatenate(flats)
 
 
 def concatenate(grids: list, positions: list) -> Mesh:
@@ -339,6 +395,7 @@ def concatenate(grids: list, positions: list) -> Mesh:
 FOUR_POINT = (-1.0 / 16.0, 9.0 / 16.0, 9.0 / 16.0, -1.0 / 16.0)
 
 
+@functools.lru_cache(maxsize=8)
 def refinement(N: int, M: int):
     """The (2N x 2M) grid whose nodes interpolate the N x M grid's by the tensor-product four-point rule.
 
@@ -348,7 +405,8 @@ def refinement(N: int, M: int):
     applied along xi to the eta-midpoints. The rule reproduces cubics on a uniform parameter, so
     the refined reference shape is a fourth-order interpolant of the coarse one.
     Returns (fine Grid, CSR start, coarse index, weight) of the map x_fine = S x_coarse, and the
-    coarse element that contains each fine element.
+    coarse element that contains each fine element. Cached per (N, M) (every capsule of one grid shares
+    it): the arrays are read-only.
     """
     if N % 2:
         raise ValueError("numerics.membrane_refine: needs an even N (the rule crosses the poles)")
@@ -404,6 +462,8 @@ def refinement(N: int, M: int):
     for k in range(2 * M):
         for j2 in range(2 * N):
             parent[band_element(2 * N, 2 * M, k, j2)] = band_element(N, M, k // 2, j2 // 2)
+    for a in (start, idx, w, parent) + tuple(v for v in vars(gf).values() if isinstance(v, np.ndarray)):
+        a.setflags(write=False)
     return gf, start, idx, w, parent
 
 

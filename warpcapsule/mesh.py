@@ -209,10 +209,7 @@ class LatLong(_Family):
 
     @staticmethod
     def refine(g):
-        gf, start, idx, w, parent = gridmod.refinement(g.N, g.M)
-        c2f = np.array([gridmod.node_index(2 * g.N, 2 * g.M, 2 * i, 2 * j) for i, j in
-                        [(0, 0)] + [(i, j) for i in range(1, g.M) for j in range(g.N)] + [(g.M, 0)]])
-        return SimpleNamespace(grid=gf, start=start, idx=idx, w=w, parent=parent[gf.tri_element], coarse_to_fine=c2f)
+        return _latlong_refine(g.N, g.M)
 
     @staticmethod
     def markers(mesh, c):
@@ -220,6 +217,18 @@ class LatLong(_Family):
         if g.pole_axis != "z":
             return _band_markers(mesh, c, 0.6 * np.pi / g.M)
         return mesh.rings[c][(g.M // 2) - 1]  # the ring nearest the mid-plane
+
+
+@functools.lru_cache(maxsize=8)
+def _latlong_refine(N: int, M: int):
+    """Latlong.refine of an N x M grid, shared by every capsule of that grid (read-only arrays)."""
+    gf, start, idx, w, parent = gridmod.refinement(N, M)
+    c2f = np.array([gridmod.node_index(2 * N, 2 * M, 2 * i, 2 * j) for i, j in
+                    [(0, 0)] + [(i, j) for i in range(1, M) for j in range(N)] + [(M, 0)]])
+    parent = parent[gf.tri_element]
+    for a in (c2f, parent):
+        a.setflags(write=False)
+    return SimpleNamespace(grid=gf, start=start, idx=idx, w=w, parent=parent, coarse_to_fine=c2f)
 
 
 TRACE_RESAMPLE = gridmod.TRACE_RESAMPLE  # a new Mesh's trace_resample (Geodesic.trace)

@@ -1,5 +1,7 @@
 """Capsules placed at random in a periodic box (issue 17): random sequential addition of spheres from a
-seeded generator, without overlap with one another or with their periodic images.
+seeded generator, without overlap with one another or with their periodic images; or on a cubic
+lattice in unbounded fluid (`lattice_centers`: the cluster of scripts/cluster_run.py and the benchmark's
+part C).
 
     scene_dict = suspension(n=8, phi=0.1, seed=1, template={"mesh": "geodesic", "subdivisions": 2})
 
@@ -18,6 +20,17 @@ import numpy as np
 from .errors import SceneError
 
 PHI_MAX = 0.3
+
+
+def lattice_centers(n: int, gap: float, radius: float = 1.0) -> np.ndarray:
+    """The first n sites of the smallest cubic lattice of side ceil(n^(1/3)) holding n, spacing 2 radius +
+    gap (neighbours gap apart at rest), centred on the origin, in x-major order."""
+    if n < 1 or not gap > 0:
+        raise SceneError(f"lattice: n = {n!r} capsules (>= 1) with gap = {gap!r} a (> 0)")
+    side = math.ceil(n ** (1.0 / 3.0) - 1e-9)
+    s = 2.0 * radius + gap
+    c = (np.arange(side) - (side - 1) / 2.0) * s
+    return np.array([[x, y, z] for x in c for y in c for z in c][:n])
 
 
 def random_centers(n: int, box, min_gap: float = 0.2, seed: int = 0, radius: float = 1.0,

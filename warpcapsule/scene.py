@@ -321,6 +321,9 @@ def _check_viscosity_ratio(sc: dict, caps):
     if why:
         raise SceneError(f"flow.viscosity_ratio = {lam!r}: lambda != 1 runs with the energy forces; this scene has "
                          f"{why}")
+    if sc["numerics"].gmres_solver == "warp" and (len(caps) > 1 or sc["domain"].type == "periodic"):
+        raise SceneError('numerics.gmres_solver = "warp": the device solve covers one capsule in unbounded fluid; '
+                         f'this scene has {len(caps)} capsule(s) in a {sc["domain"].type} domain; use "scipy" or "auto"')
 
 
 def _check_domain(sc: dict, n_capsules: int):

@@ -260,6 +260,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                  "forces, off for the seed's)", ("auto", "on", "off")),
         "gmres_tol": Key(1e-8, NUM, "lambda != 1: the relative residual of each double-layer GMRES solve",
                          check=_between(1e-14, 1e-3)),
+        "gmres_solver": Key("auto", str, 'lambda != 1: "warp" (warp.optim.linear\'s GMRES on the model\'s device, no host '
+                            'round trip: one capsule in unbounded fluid), "scipy" (SciPy\'s on the host, every scene) or '
+                            '"auto" (warp where it applies)', ("auto", "warp", "scipy")),
         "far_field": Key("auto", str, 'the all-pairs single-layer sum: "direct" (a loop per target), "tiled" (shared-memory '
                          'tiles, split sources: the GPU\'s), "ewald" (the periodic box\'s) or "auto" (ewald in a '
                          'periodic box, else tiled on a GPU, direct on the CPU)',

@@ -183,9 +183,6 @@ class GMRESSolve(ExplicitSolve):
         # the double layer's near rule between capsules (max_level, reach, resolve): tests/test_double_layer.py
         self.dl_near_rule = (5, 3.0, 4.0)
         self.cap_node_start = model.ints(model.mesh.capsule_node_start)
-        self.dl_radius = wp.zeros(model.n_capsules, dtype=wp.float32, device=model.device)
-        tri = model.mesh.triangles
-        self._tri_cap = np.searchsorted(model.mesh.capsule_tri_start, np.arange(tri.shape[0]), side="right") - 1
         self._rigid = []
         self.np_dtype = np.float64 if model.scalar.__name__ == "float64" else np.float32
         self.periodic = model.scene.domain.type == "periodic"
@@ -203,6 +200,18 @@ class GMRESSolve(ExplicitSolve):
         self.last = None
         self.iterations = self.solves = self.iterations_total = 0
         self.residual = 0.0
+        sv = model.scene.numerics.gmres_solver
+        # warp.optim.linear's GMRES on the model's device (one capsule in unbounded fluid: no rigid-motion
+        # projection or periodic terms, which are host work here): the right-hand side, the products and the
+        # Krylov basis stay on the device, warm-started in place from the last solution
+        self.on_device = sv == "warp" or (sv == "auto" and model.n_capsules == 1 and not self.periodic)
+        S = double_layer.dl_splits(model.device, n)
+        self._dl_partial = wp.zeros((S, n), dtype=T.vec3, device=model.device) if S > 1 else None
+        if self.on_device:
+            self._b, self._x = model.zeros(T.vec3, n), model.zeros(T.vec3, n)
+            self._pos = model.zeros(T.vec3, n)  # the positions the products read (one array: a captured cycle's)
+            self._krylov = None
+            self._warm = False
 
     @property
     def pass_names(self) -> list:
@@ -216,8 +225,81 @@ class GMRESSolve(ExplicitSolve):
 
     @property
     def capturable(self) -> bool:
-        """Never: the GMRES solve runs on the host (SciPy), reading the right-hand side and each product."""
+        """Never: SciPy's GMRES runs on the host, reading the right-hand side and each product; Warp's checks
+        its residual on the host after each cycle (a stopping test a capture cannot hold)."""
         return False
+
+    # GMRES(k) of warp.optim.linear runs whole cycles of k products and tests the residual (an explicit one,
+    # b - A x) after each. SciPy's GMRES reaches numerics.gmres_tol = 1e-8 in 10-11 iterations on geodesic s = 3
+    # at lambda = 0.2 and 5 (scripts/lambda_cost.py --solvers warp,scipy --restarts 6,8,12): k = 12 converges in
+    # one cycle (residual 7e-12, 9e-11), k = 6 and 8 take two (12-18 products)
+    DEVICE_RESTART = 12
+    DEVICE_MAXITER = 400
+    # on a GPU with conditional graphs the solve is one captured graph (warp's Python launches of the Arnoldi
+    # steps cost more than the products at 2k nodes: 15.0 ms per 64x32 step eager against SciPy's 8.9 on an H100)
+    DEVICE_GRAPH = True
+
+    def _matvec(self, v, y, z, alpha, beta):
+        """z = alpha ((1 + kappa) v - (kappa / 4 pi) D[v]) + beta y on the device (warp.optim.linear's form)."""
+        from ..kernels import double_layer
+
+        double_layer.launch_dl_subtracted(self.k_dl, self._pos, self.area, self.normal, v, self.dw, self.model.pool,
+                                          self._dl_partial)
+        kap = self.kappa
+        double_layer.launch_operator_combine(self.k_dl, v, self.dw, y, z, float(alpha) * (1.0 + kap),
+                                             -float(alpha) * kap / (4.0 * math.pi), float(beta))
+
+    def device_solve(self, x, u):
+        """u <- the solution of (1 + kappa) w - (kappa / 4 pi) D[w] = (2 / (1 + lambda)) u by warp.optim.linear's
+        GMRES on the device, warm-started from the last solution (the first from b / (1 + kappa))."""
+        from warp.optim.linear import LinearOperator, gmres
+
+        from ..kernels import double_layer
+
+        m = self.model
+        wp.copy(self._pos, x)
+        self.geometry(self._pos)
+        double_layer.launch_scale(self.k_dl, u, self.scale, self._b)
+        if not self._warm:
+            double_layer.launch_scale(self.k_dl, self._b, 1.0 / (1.0 + self.kappa), self._x)
+        if self._krylov is None:
+            import inspect
+
+            n = m.n_nodes
+            op = LinearOperator((3 * n, 3 * n), dtype=m.types.vec3, device=wp.get_device(m.device), matvec=self._matvec)
+            self._graphed = (self.DEVICE_GRAPH and wp.get_device(m.device).is_cuda and wp.is_conditional_graph_supported())
+            graph = "use_graph" if "use_graph" in inspect.signature(gmres).parameters else "use_cuda_graph"  # warp 1.19
+            self._krylov = gmres(op, self._b, self._x, tol=self.tol, atol=0.0, restart=self.DEVICE_RESTART,
+                                 maxiter=self.DEVICE_MAXITER, check_every=0 if self._graphed else self.DEVICE_RESTART,
+                                 run=False, **{graph: self._graphed})
+            self._solve_graph = None
+        if self._graphed:
+            # the whole solve, its stopping test a conditional node on the device, captured once (the first
+            # solve runs it under warp's own capture, which also loads the modules) and replayed: one launch
+            if self._solve_graph is None:
+                self._solve_out = self._krylov()
+                with wp.ScopedCapture(device=m.device) as cap:
+                    self._krylov()
+                self._solve_graph = cap.graph
+            else:
+                wp.capture_launch(self._solve_graph)
+            it_arr, r2, a2 = self._solve_out
+            it, res, atol = int(it_arr.numpy()[0]), math.sqrt(float(r2.numpy().max())), math.sqrt(float(a2.numpy().max()))
+        else:
+            it, res, atol = self._krylov()
+        bnorm = atol / self.tol if self.tol > 0 else 0.0
+        rel = float(res) / max(bnorm, 1e-300)
+        self.iterations, self.residual = int(it), rel
+        self.solves += 1
+        self.iterations_total += int(it)
+        if not rel <= 10 * self.tol:
+            from ..health import StopRun
+
+            raise StopRun(f"the double-layer GMRES solve (warp.optim.linear, on {m.device}) did not converge (relative "
+                          f"residual {rel:.3g} after {int(it)} iterations; numerics.gmres_tol = {self.tol:g})",
+                          "a finer mesh or a smaller time step; lambda far from 1 conditions the system worse", "gmres")
+        self._warm = True
+        wp.copy(u, self._x)
 
     def set_time(self, t: float):
         super().set_time(t)
@@ -250,12 +332,7 @@ class GMRESSolve(ExplicitSolve):
         if self.periodic:
             self._periodic_geometry(x, X, area)
         if self.cross is not None:
-            self.cross.bvh.update(x)
-            t = m.mesh.triangles
-            edge = np.max([np.linalg.norm(X[t[:, (k + 1) % 3]] - X[t[:, k]], axis=1) for k in range(3)], axis=0)
-            h = np.array([edge[self._tri_cap == c].max() for c in range(m.n_capsules)])
-            # a triangle within reach * h (h <= the capsule's longest edge now) has its nearest point in this box
-            self.dl_radius.assign((self.dl_near_rule[1] * h * 1.001).astype(np.float32))
+            self.cross.bvh.update_near(x)  # the grouped BVH and each capsule's longest edge now (hmax)
 
     def _periodic_geometry(self, x, X, area):
         """The periodic double layer's geometry at x: its sum's wrapped positions and grid, the Fourier part
@@ -302,11 +379,12 @@ class GMRESSolve(ExplicitSolve):
         if self.periodic:
             self.dl_ewald.apply(self.w, self.w, self.an, self.dw)
         else:
-            double_layer.launch_dl_subtracted(self.k_dl, x, self.area, self.normal, self.w, self.dw, self.model.pool)
+            double_layer.launch_dl_subtracted(self.k_dl, x, self.area, self.normal, self.w, self.dw, self.model.pool,
+                                              self._dl_partial)
         if self.cross is not None:
             A = self.model.arrays
-            double_layer.launch_dl_cross_near(self.k_dl, x, A["node_capsule"], self.cross.bvh.ids,
-                                              self.cross.cap_tri_start, self.cap_node_start, self.dl_radius, A["tris"],
+            double_layer.launch_dl_cross_near(self.k_dl, x, A["node_capsule"], self.cross.bvh.tri_bvh_id,
+                                              self.model.n_capsules, self.cap_node_start, self.cross.bvh.hmax, A["tris"],
                                               A["tri_weight"], self.area, self.normal, self.w, *self.dl_near_rule,
                                               self.cross.bvh, self.dw, self.near_count)
         out = self.dw.numpy().astype(np.float64)
@@ -324,8 +402,11 @@ class GMRESSolve(ExplicitSolve):
         self.near.evaluate(x, self.far.outputs["far"], m.flow.grad_u if grad_u is None else grad_u, self.coef, u)
         if self.cross is not None:  # several capsules: the single layer's near field between them
             self.cross.evaluate(x, self.coef, u)
-        sol = self.solve(x, self.scale * u.numpy().astype(np.float64).ravel())
-        u.assign(sol.reshape(m.n_nodes, 3).astype(self.np_dtype))
+        if self.on_device:
+            self.device_solve(x, u)
+        else:
+            sol = self.solve(x, self.scale * u.numpy().astype(np.float64).ravel())
+            u.assign(sol.reshape(m.n_nodes, 3).astype(self.np_dtype))
         if self.constraint is not None:
             self.constraint.project(x, u)
         return u
