@@ -10,9 +10,11 @@ K neo-Hookean capsules (--G, default 0.1) at the first K sites of a cubic lattic
 "auto", frames every --frame-dt kt, output.stresslet on (the set's Sigma_xy, N1, N2). The gap check
 (checks.gap) is on: a run that brings two surfaces closer than the quadrature resolves stops with
 its reason, and that is reported. Writes cluster.md and cluster.csv: per run the status, steps, wall
-time, the smallest gap over the frames (a and in edges), the largest number of other capsules'
-triangles any node corrected for, per-capsule D_xy at the last frame (mean, min, max), the spread
-of the centroids' y (migration across the shear), and the set's particle stress at the last frame.
+time (and that over the evaluations: everything a step does, its checks and frames included, not the
+evaluation alone, which scripts/benchmark.py part C times), the smallest gap over the frames (a), the
+most other-capsule triangles a node corrected for at the last evaluation, per-capsule D_xy at the last
+frame (mean, min, max), the change of the centroids' spread in y (migration across the shear), and the
+set's particle stress at the last frame.
 """
 
 from __future__ import annotations
@@ -88,8 +90,9 @@ def main(argv=None):
     write_csv(out / "cluster.csv", rows)
     md = [f"# A lattice cluster in shear ({a.device}; scripts/cluster_run.py --mesh {a.mesh} --gap {a.gap:g} --G {a.G:g} "
           f"--t-end {a.t_end:g})", "",
-          "| capsules | nodes | status | kt | steps | evaluations | setup s | wall s | ms / evaluation | smallest gap (a) | "
-          "most near triangles per node | D_xy last (mean, min, max) | y spread change (a) |",
+          "| capsules | nodes | status | kt | steps | evaluations | setup s | wall s | wall ms / evaluation (all of a step) | "
+          "smallest gap (a) | most near triangles per node (last evaluation) | D_xy last (mean, min, max) | "
+          "y spread change (a) |",
           "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:
         md.append(f"| {r['capsules']} | {r['nodes']} | {r['status']} | {r['kt']:g} | {r['steps']} | {r['evaluations']} | "

@@ -82,15 +82,17 @@ def main(argv=None):
 
     default_restart = GMRESSolve.DEVICE_RESTART
     restarts = [int(v) for v in a.restarts.split(",") if v] or [default_restart]
-    for mspec in a.meshes.split(","):
-        for lam in (float(v) for v in a.lams.split(",")):
-            variants = [("", None)] if lam == 1.0 else [(sv, k) for sv in a.solvers.split(",")
-                                                          for k in (restarts if sv == "warp" else [None])]
-            for solver, restart in variants:
-                GMRESSolve.DEVICE_RESTART = restart or default_restart
-                rows.append(one_case(a, mspec, lam, solver, box, base))
-                print(rows[-1], flush=True)
-    GMRESSolve.DEVICE_RESTART = default_restart
+    try:
+        for mspec in a.meshes.split(","):
+            for lam in (float(v) for v in a.lams.split(",")):
+                variants = [("", None)] if lam == 1.0 else [(sv, k) for sv in a.solvers.split(",")
+                                                              for k in (restarts if sv == "warp" else [None])]
+                for solver, restart in variants:
+                    GMRESSolve.DEVICE_RESTART = restart or default_restart
+                    rows.append(one_case(a, mspec, lam, solver, box, base))
+                    print(rows[-1], flush=True)
+    finally:
+        GMRESSolve.DEVICE_RESTART = default_restart
     for r in rows:
         b = base.get(r["mesh"])
         r["ratio_to_lambda1"] = round(r["ms_per_step"] / b[0], 2) if b else float("nan")

@@ -137,6 +137,32 @@ def test_shape_spectrum_solvers_agree():
         analysis.shape_spectrum(x, T, solver="lu")
 
 
+def test_shape_spectrum_cg_falls_back_far_from_a_sphere():
+    """An ellipsoid of semi-axes (1.9, 0.55, 1), D = 0.55: the area-weighted Gram matrix is ill-conditioned
+    (a review measured 1.7e7 at D = 0.53), CG misses 1e-12 in 200 iterations, and the solve falls back to
+    Cholesky with a warning: the same spectrum (amplitudes within 1e-12)."""
+    import logging
+
+    X, T = geodesic_sphere(4)
+    x = X * np.array([1.9, 0.55, 1.0])
+    _, P1, _ = analysis.shape_spectrum(x, T, solver="cholesky")
+    seen = []
+
+    class Keep(logging.Handler):
+        def emit(self, record):
+            seen.append(record.getMessage())
+
+    log = logging.getLogger("warpcapsule")
+    h = Keep(logging.WARNING)
+    log.addHandler(h)
+    try:
+        _, P2, _ = analysis.shape_spectrum(x, T, solver="cg")
+    finally:
+        log.removeHandler(h)
+    assert any("solving the normal equations by Cholesky instead" in m for m in seen), seen
+    np.testing.assert_allclose(np.sqrt(P2), np.sqrt(P1), rtol=0, atol=1e-12)
+
+
 @pytest.mark.parametrize("l0, m0", [(2, 0), (7, 3), (10, -4)])
 def test_shape_spectrum_of_a_perturbed_sphere(l0, m0):
     """analysis.shape_spectrum: a sphere of radius 1.3 displaced radially by eps Y_lm (real, orthonormal)

@@ -145,13 +145,15 @@ def shape_spectrum(x: np.ndarray, tris: np.ndarray, weight: np.ndarray | None = 
     l (l + 1) = (2 pi R / w)^2, and grid-scale roughness the last few below l_max. Needs a star-shaped
     surface about its centroid. Returns (l, P_l, R).
 
-    The normal equations: with area weights the harmonics are nearly orthonormal (the Gram matrix is near
-    4 pi R^2 I, its condition number near 1), so `solver = "cholesky"` (the Gram matrix and its Cholesky
+    The normal equations: with area weights on a near-sphere the harmonics are nearly orthonormal (the Gram
+    matrix is near 4 pi R^2 I, its condition number near 1), so `solver = "cholesky"` (the Gram matrix and its Cholesky
     factor) is as accurate as an SVD, and `"cg"` (SciPy's conjugate gradients on the same equations,
     Jacobi-preconditioned, two products with the harmonics per iteration, to a relative residual of
     1e-14) reaches the same coefficients without forming the Gram matrix: 7e12 flops at s = 6 (40962
     nodes, 13456 harmonics) against about 2e10. "auto": Cholesky up to 4000 harmonics (s = 5: 3364),
-    conjugate gradients above. A solve that misses the residual raises."""
+    conjugate gradients above. Near a sphere CG converges in tens of iterations; on a strongly deformed
+    shape (D above about 0.5) the area-weighted Gram matrix is ill-conditioned and a CG solve that misses
+    1e-12 falls back to Cholesky, with a warning."""
     if solver not in ("auto", "cholesky", "cg"):
         raise ValueError(f"shape_spectrum: solver = {solver!r}; allowed: 'auto', 'cholesky', 'cg'")
     x = np.asarray(x, np.float64)
@@ -177,8 +179,17 @@ def shape_spectrum(x: np.ndarray, tris: np.ndarray, weight: np.ndarray | None = 
                         M=LinearOperator((nc, nc), matvec=lambda v: v / diag, dtype=np.float64))
         res = np.linalg.norm(M @ coef - rhs) / np.linalg.norm(rhs)
         if info != 0 or not res < 1e-12:
-            raise RuntimeError(f"shape_spectrum: conjugate gradients stopped at relative residual {res:.1e} "
-                               f"(info {info}): the harmonics are not near-orthonormal on this surface")
+            # far from a sphere the area weights are not the directions' solid angles and the Gram matrix's
+            # condition number grows (a review measured 8e4 at D = 0.41, 1.7e7 at D = 0.53 on s = 4, where 200
+            # iterations stop at 2e-5): the dense factorisation then, slower but exact
+            import logging
+
+            logging.getLogger("warpcapsule").warning(
+                "shape_spectrum: conjugate gradients reached %.1e (info %d) on %d harmonics; solving the normal "
+                "equations by Cholesky instead (a strongly deformed shape)", res, info, nc)
+            from scipy.linalg import cho_factor, cho_solve
+
+            coef = cho_solve(cho_factor((A * w[:, None]).T @ A), rhs)
     R = coef[0] / math.sqrt(4.0 * math.pi)
     ls = np.arange(l_max + 1)
     P = np.array([np.sum(coef[l * l:(l + 1) ** 2] ** 2) for l in ls]) / (4.0 * math.pi * R * R)

@@ -56,7 +56,8 @@ DATASETS = {
     ("diagnostics", "N1_set"): ("1", "several capsules: the sum of their N1", ("frame",)),
     ("diagnostics", "N2_set"): ("1", "several capsules: the sum of their N2", ("frame",)),
     ("diagnostics", "gmres_iterations"): ("1", "lambda != 1: mean GMRES iterations per double-layer solve since the "
-                                          "previous frame", ("frame",)),
+                                          "previous frame (numerics.gmres_solver warp: whole GMRES(12) cycles, "
+                                          "12, 24, ...; scipy: its inner iterations)", ("frame",)),
     ("diagnostics", "gmres_residual"): ("1", "lambda != 1: relative residual of the last solve", ("frame",)),
     ("diagnostics", "eta_r"): ("1", "periodic box, output.stresslet: the relative viscosity 1 + Sigma^p_xy / (mu k), "
                                "Sigma^p = (1/V_box) sum int x Delta f dS", ("frame",)),
