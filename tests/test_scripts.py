@@ -221,7 +221,7 @@ def test_lambda_cost_script(tmp_path):
     lambda_cost.main(["--lams", "1,3", "--meshes", "geodesic:1", "--steps", "2", "--out", str(tmp_path)])
     rows = list(csv.DictReader(open(tmp_path / "lambda_cost.csv")))
     assert [r["solve"] for r in rows] == ["explicit", "gmres"] and float(rows[1]["iterations"]) > 0
-    assert float(rows[0]["ratio_to_lambda1"]) == 1.0 and rows[1]["solver"] == "warp GMRES(12)"
+    assert float(rows[0]["ratio_to_lambda1"]) == 1.0 and rows[1]["solver"] == "scipy"  # "auto" on the CPU
     # --solvers side by side, --restarts the device GMRES(k)'s cycle
     lambda_cost.main(["--lams", "3", "--meshes", "geodesic:1", "--steps", "1", "--solvers", "warp,scipy", "--restarts", "6,12",
                       "--out", str(tmp_path / "solvers")])

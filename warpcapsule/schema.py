@@ -262,7 +262,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
                          check=_between(1e-14, 1e-3)),
         "gmres_solver": Key("auto", str, 'lambda != 1: "warp" (warp.optim.linear\'s GMRES on the model\'s device, no host '
                             'round trip: one capsule in unbounded fluid), "scipy" (SciPy\'s on the host, every scene) or '
-                            '"auto" (warp where it applies)', ("auto", "warp", "scipy")),
+                            '"auto" (warp on a GPU where it applies, else scipy)', ("auto", "warp", "scipy")),
         "far_field": Key("auto", str, 'the all-pairs single-layer sum: "direct" (a loop per target), "tiled" (shared-memory '
                          'tiles, split sources: the GPU\'s), "ewald" (the periodic box\'s) or "auto" (ewald in a '
                          'periodic box, else tiled on a GPU, direct on the CPU)',

@@ -203,8 +203,12 @@ class GMRESSolve(ExplicitSolve):
         sv = model.scene.numerics.gmres_solver
         # warp.optim.linear's GMRES on the model's device (one capsule in unbounded fluid: no rigid-motion
         # projection or periodic terms, which are host work here): the right-hand side, the products and the
-        # Krylov basis stay on the device, warm-started in place from the last solution
-        self.on_device = sv == "warp" or (sv == "auto" and model.n_capsules == 1 and not self.periodic)
+        # Krylov basis stay on the device, warm-started in place from the last solution. "auto" takes it on a
+        # GPU only: on the CPU there is no copy to save, and SciPy stops at its iteration where warp's tests at
+        # whole cycles (tests/test_double_layer.py and test_periodic_lambda.py: 96 s with SciPy's, 113 s with
+        # warp's on this 2-core CPU)
+        one = model.n_capsules == 1 and not self.periodic
+        self.on_device = sv == "warp" or (sv == "auto" and one and wp.get_device(model.device).is_cuda)
         S = double_layer.dl_splits(model.device, n)
         self._dl_partial = wp.zeros((S, n), dtype=T.vec3, device=model.device) if S > 1 else None
         if self.on_device:
