@@ -36,8 +36,17 @@ class Pool:
         atexit.register(self._ex.shutdown, wait=False)
 
     def map(self, fn, items):
-        for _ in self._ex.map(fn, items):
-            pass
+        """fn on every item: the first on the calling thread, the rest on the pool's (one thread wake-up fewer
+        per launch, and the caller works instead of waiting)."""
+        items = list(items)
+        if not items:
+            return
+        futures = [self._ex.submit(fn, it) for it in items[1:]]
+        try:
+            fn(items[0])
+        finally:
+            for f in futures:
+                f.result()
 
     def close(self):
         self._ex.shutdown(wait=True)
