@@ -87,19 +87,18 @@ def real_harmonics(l_max: int, d: np.ndarray, l_min: int = 0) -> np.ndarray:
     - b Q_(l-2)^m) with a = ((4l^2 - 1) / (l^2 - m^2))^(1/2), b = (((l - 1)^2 - m^2) / (4 (l - 1)^2 - 1))^(1/2)."""
     d = np.asarray(d, np.float64)
     out = np.empty((len(d), (l_max + 1) ** 2 - l_min * l_min), order="F")  # columns written whole
-    # NumPy's array operations release the GIL: blocks of rows on every core (40962 x 13456 in 5.8 s on
-    # two cores against 11.6 s on one, measured here)
-    import os
-    from concurrent.futures import ThreadPoolExecutor
+    # NumPy's array operations release the GIL: blocks of rows on every core, on the project's shared pool
+    # (warpcapsule/threads.py; 40962 x 13456 in 5.8 s on two cores against 11.6 s on one, measured here)
+    from . import threads
 
-    n_blocks = max(1, min(os.cpu_count() or 1, len(d) // 4096))
+    pool = threads.pool_for(0, None)
+    n_blocks = 1 if pool is None else max(1, min(pool.n, len(d) // 4096))
     edges = np.linspace(0, len(d), n_blocks + 1).astype(int)
     if n_blocks == 1:
         _harmonic_rows(l_max, l_min, d, out)
     else:
-        with ThreadPoolExecutor(n_blocks) as ex:
-            list(ex.map(lambda k: _harmonic_rows(l_max, l_min, d[edges[k]:edges[k + 1]], out[edges[k]:edges[k + 1]]),
-                        range(n_blocks)))
+        pool.map(lambda k: _harmonic_rows(l_max, l_min, d[edges[k]:edges[k + 1]], out[edges[k]:edges[k + 1]]),
+                 range(n_blocks))
     return out
 
 
@@ -165,10 +164,14 @@ def shape_spectrum(x: np.ndarray, tris: np.ndarray, weight: np.ndarray | None = 
         l_max = int(math.floor(math.sqrt(len(x) / 3.0))) - 1
     A = real_harmonics(l_max, d)
     rhs = A.T @ (w * r)
-    if solver == "cholesky" or (solver == "auto" and A.shape[1] <= 4000):
+
+    def cholesky():
         from scipy.linalg import cho_factor, cho_solve
 
-        coef = cho_solve(cho_factor((A * w[:, None]).T @ A), rhs)
+        return cho_solve(cho_factor((A * w[:, None]).T @ A), rhs)
+
+    if solver == "cholesky" or (solver == "auto" and A.shape[1] <= 4000):
+        coef = cholesky()
     else:
         from scipy.sparse.linalg import LinearOperator, cg
 
@@ -187,9 +190,7 @@ def shape_spectrum(x: np.ndarray, tris: np.ndarray, weight: np.ndarray | None = 
             logging.getLogger("warpcapsule").warning(
                 "shape_spectrum: conjugate gradients reached %.1e (info %d) on %d harmonics; solving the normal "
                 "equations by Cholesky instead (a strongly deformed shape)", res, info, nc)
-            from scipy.linalg import cho_factor, cho_solve
-
-            coef = cho_solve(cho_factor((A * w[:, None]).T @ A), rhs)
+            coef = cholesky()
     R = coef[0] / math.sqrt(4.0 * math.pi)
     ls = np.arange(l_max + 1)
     P = np.array([np.sum(coef[l * l:(l + 1) ** 2] ** 2) for l in ls]) / (4.0 * math.pi * R * R)

@@ -54,8 +54,7 @@ class CapsuleMeshes:
         self.tri_hi = wp.zeros(nt, dtype=wp.vec3f, device=model.device)
         self.hmax = wp.zeros(nc, dtype=wp.float32, device=model.device)
         self._groups = wp.array(model.tri_capsule.astype(np.int32), dtype=wp.int32, device=model.device)
-        contact.launch_tri_bounds(self.k, model.vectors(model.X), model.arrays["tris"], model.arrays["tri_capsule"],
-                                  self.tri_lo, self.tri_hi, self.hmax)
+        self._tri_bounds(model.vectors(model.X))
         self.tri_bvh = wp.Bvh(self.tri_lo, self.tri_hi, groups=self._groups)
         self.tri_bvh_id = self.tri_bvh.id
 
@@ -79,10 +78,13 @@ class CapsuleMeshes:
 
     def update_near(self, x):
         """The grouped BVH, hmax and the capsules' bounding spheres at x (no host round trip)."""
-        A = self.model.arrays
-        contact.launch_tri_bounds(self.k, x, A["tris"], A["tri_capsule"], self.tri_lo, self.tri_hi, self.hmax)
+        self._tri_bounds(x)
         self.tri_bvh.refit()
         self._bounds(x)
+
+    def _tri_bounds(self, x):
+        A = self.model.arrays
+        contact.launch_tri_bounds(self.k, x, A["tris"], A["tri_capsule"], self.tri_lo, self.tri_hi, self.hmax)
 
     def _bounds(self, x):
         contact.launch_bounds(self.k, x, self.model.arrays["node_capsule"], self._acc, self._count, self.cen, self.rad)

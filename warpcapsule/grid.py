@@ -70,14 +70,16 @@ def node_index(N: int, M: int, i: int, j: int) -> int:
     return 1 + (i - 1) * N + (j % N)
 
 
-def build_grid(N: int, M: int) -> Grid:
-    """The N x M latlong grid, built once per (N, M) and shared (its arrays read-only): 1000 capsules of
-    one grid build it once."""
-    return _build_grid(N, M)
+def read_only(*arrays):
+    """Mark arrays read-only (the cached tables that every capsule of one grid shares)."""
+    for a in arrays:
+        a.setflags(write=False)
 
 
 @functools.lru_cache(maxsize=16)
-def _build_grid(N: int, M: int) -> Grid:
+def build_grid(N: int, M: int) -> Grid:
+    """The N x M latlong grid, built once per (N, M) and shared (its arrays read-only): 1000 capsules of
+    one grid build it once."""
     if N < 4 or M < 2:
         raise ValueError("capsule.grid: need N >= 4 azimuthal and M >= 2 meridional intervals")
     n_nodes = N * (M - 1) + 2
@@ -143,9 +145,7 @@ def _build_grid(N: int, M: int) -> Grid:
         rings=rings,
         directions=d,
     )
-    for a in vars(g).values():
-        if isinstance(a, np.ndarray):
-            a.setflags(write=False)
+    read_only(*(a for a in vars(g).values() if isinstance(a, np.ndarray)))
     return g
 
 
@@ -303,41 +303,46 @@ class Mesh:
         key = (n1 - n0, el.shape, tri.shape, hashlib.sha1(el.tobytes() + tri.tobytes() + te.tobytes()).hexdigest())
         return key, n1 - n0, el, tri, te, (n0, e0, t0)
 
+    def _per_capsule(self, table):
+        """table(n_nodes, elements, triangles, tri_element) of each capsule in its own numbering, computed once
+        per distinct grid: yields (result, (node, element, triangle) offsets) capsule by capsule."""
+        memo = {}
+        for c in range(self.n_capsules):
+            key, n, el, tri, te, offsets = self._local(c)
+            if key not in memo:
+                memo[key] = table(n, el, tri, te)
+            yield memo[key], offsets
+
     def build_tables(self):
         """Edges (triangle_edges) and node -> triangle lists, capsule by capsule (identical to the whole
         mesh's: a capsule's triangles are contiguous and its nodes its own), each distinct grid once."""
-        memo, edges, tri_edge, starts, flats = {}, [], [], [np.zeros(1, np.int64)], []
-        n_edge, n_entry = 0, 0
-        for c in range(self.n_capsules):
-            key, n, el, tri, te, (n0, e0, t0) = self._local(c)
-            if key not in memo:
-                memo[key] = triangle_edges(tri)
-            ed, tre, st, fl = memo[key]
+        edges, tri_edge, lists = [], [], []
+        n_edge = 0
+        for (ed, tre, st, fl), (n0, e0, t0) in self._per_capsule(lambda n, el, tri, te: triangle_edges(tri)):
             edges.append(ed + n0)
             tri_edge.append(tre + n_edge)
-            starts.append(st[1:] + n_entry)
-            flats.append(fl + 3 * t0)
+            lists.append((st, fl + 3 * t0))  # an entry is t * 3 + k
             n_edge += ed.shape[0]
-            n_entry += int(st[-1])
         self.edges = np.concatenate(edges).reshape(-1, 2)
         self.tri_edge = np.concatenate(tri_edge)
-        self.edge_tri_start, self.edge_tri = np.concatenate(starts), np.concatenate(flats)
+        self.edge_tri_start, self.edge_tri = _join_csr(lists)
         self.node_tri_start, self.node_tri = node_triangles(self.n_nodes, self.triangles)
         return self
 
     def near(self, rings: int):
         """near_lists of the whole mesh, computed capsule by capsule (each distinct grid once)."""
-        memo, starts, flats = {}, [np.zeros(1, np.int64)], []
-        n_entry = 0
-        for c in range(self.n_capsules):
-            key, n, el, tri, te, (n0, e0, t0) = self._local(c)
-            if key not in memo:
-                memo[key] = near_lists(n, el, tri, te, rings)
-            st, fl = memo[key]
-            starts.append(st[1:] + n_entry)
-            flats.append(fl + 4 * t0)  # an entry is t * 4 + corner
-            n_entry += int(st[-1])
-        return np.concatenate(starts), np.concatenate(flats)
+        return _join_csr([(st, fl + 4 * t0)  # an entry is t * 4 + corner
+                          for (st, fl), (n0, e0, t0) in self._per_capsule(
+                              lambda n, el, tri, te: near_lists(n, el, tri, te, rings))])
+
+
+def _join_csr(parts):
+    """One CSR (start, flat) from consecutive row blocks (start_k, flat_k), each start_k from 0."""
+    starts, n = [np.zeros(1, np.int64)], 0
+    for st, _ in parts:
+        starts.append(st[1:] + n)
+        n += int(st[-1])
+    return np.concatenate(starts), np.concatenate([fl for _, fl in parts])
 
 
 def concatenate(grids: list, positions: list) -> Mesh:
@@ -462,8 +467,7 @@ def refinement(N: int, M: int):
     for k in range(2 * M):
         for j2 in range(2 * N):
             parent[band_element(2 * N, 2 * M, k, j2)] = band_element(N, M, k // 2, j2 // 2)
-    for a in (start, idx, w, parent) + tuple(v for v in vars(gf).values() if isinstance(v, np.ndarray)):
-        a.setflags(write=False)
+    read_only(start, idx, w, parent)  # gf is build_grid's, read-only already
     return gf, start, idx, w, parent
 
 

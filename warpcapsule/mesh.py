@@ -226,8 +226,7 @@ def _latlong_refine(N: int, M: int):
     c2f = np.array([gridmod.node_index(2 * N, 2 * M, 2 * i, 2 * j) for i, j in
                     [(0, 0)] + [(i, j) for i in range(1, M) for j in range(N)] + [(M, 0)]])
     parent = parent[gf.tri_element]
-    for a in (c2f, parent):
-        a.setflags(write=False)
+    gridmod.read_only(c2f, parent)
     return SimpleNamespace(grid=gf, start=start, idx=idx, w=w, parent=parent, coarse_to_fine=c2f)
 
 

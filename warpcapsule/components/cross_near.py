@@ -32,14 +32,12 @@ class CrossNear(Component):
 
     def __init__(self, model, forces):
         super().__init__(model)
-        mesh = model.mesh
         self.forces = forces
         self.k = cross_near.build(model.scalar)
         self.bvh = model.capsule_meshes  # its grouped BVH refitted in `evaluate`
         # the query box of capsule b: half-width hmax[b], its longest edge now (a triangle passing the kernel's
         # test d < h has a point within h <= hmax of the node, so the box holds it)
         self.radius = self.bvh.hmax
-        self.cap_tri_start = model.ints(mesh.capsule_tri_start)
         self._zeros("count", wp.int32, model.n_nodes)
         self._zeros("unresolved", wp.int32, model.n_nodes)
 

@@ -209,8 +209,8 @@ class GMRESSolve(ExplicitSolve):
         # warp's on this 2-core CPU)
         one = model.n_capsules == 1 and not self.periodic
         self.on_device = sv == "warp" or (sv == "auto" and one and wp.get_device(model.device).is_cuda)
-        S = double_layer.dl_splits(model.device, n)
-        self._dl_partial = wp.zeros((S, n), dtype=T.vec3, device=model.device) if S > 1 else None
+        S = double_layer.dl_splits(model.device, n)  # the node sum's source splits (the periodic box sums by Ewald)
+        self._dl_partial = wp.zeros((S, n), dtype=T.vec3, device=model.device) if S > 1 and not self.periodic else None
         if self.on_device:
             self._b, self._x = model.zeros(T.vec3, n), model.zeros(T.vec3, n)
             self._pos = model.zeros(T.vec3, n)  # the positions the products read (one array: a captured cycle's)
